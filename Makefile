@@ -1,0 +1,20 @@
+# Two commands set up a fresh machine and do the work (see README.md):
+#   make demo   - the whole CLAW pipeline on the embedded default (no downloads)
+#   make test   - the test suite
+# Both run .ci/bootstrap first (finds Python >= 3.12, creates .venv, installs; a no-op once done).
+export MUJOCO_GL ?= egl
+export HF_HUB_OFFLINE ?= 1
+DEMO_ARGS ?=
+
+.PHONY: setup demo test bench
+setup:
+	@bash .ci/bootstrap
+
+demo: setup
+	.venv/bin/claw-demo $(DEMO_ARGS)
+
+test: setup
+	.venv/bin/python -m pytest -q --durations=15
+
+bench: setup
+	for f in bench/bench_*.py; do .venv/bin/python $$f || exit 1; done

@@ -1,0 +1,8 @@
+"""LeRobot plugin for CLAW: policy types `claw` and `claw_act`, and the `claw_ur5` simulated env.
+
+Every `lerobot-*` CLI imports this package at start-up (distribution-name discovery), so it imports
+only the configuration modules: registering the types must not pull in model or simulator code.
+"""
+
+from claw_sim import env_config  # noqa: F401  (registers --env.type=claw_ur5)
+from lerobot_policy_claw import configuration_claw, configuration_claw_act  # noqa: F401  (claw, claw_act)

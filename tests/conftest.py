@@ -1,0 +1,74 @@
+"""Shared test set-up: offline, headless, and every cache inside the test's temporary folders."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+# Set before anything imports mujoco / huggingface_hub / lerobot.
+os.environ.setdefault("MUJOCO_GL", "egl")
+os.environ.setdefault("HF_HUB_OFFLINE", "1")
+os.environ.setdefault("WANDB_MODE", "disabled")
+os.environ.setdefault("TOKENIZERS_PARALLELISM", "false")
+
+VENV_BIN = Path(sys.executable).parent
+
+
+def cli(name: str) -> str:
+    """Absolute path of a console script installed next to the running interpreter."""
+    path = VENV_BIN / name
+    found = str(path) if path.exists() else shutil.which(name)
+    if found is None:
+        raise FileNotFoundError(f"console script {name!r} not found next to {sys.executable}; reinstall with pip install -e .")
+    return found
+
+
+def run_cli(args: list[str], cwd: Path | None = None, timeout: float = 600, check: bool = True, env: dict | None = None):
+    """Runs a console script (first item is its name) and returns the CompletedProcess.
+
+    On failure the assertion message carries the tail of stdout/stderr, which is what one needs to
+    debug a lerobot-train run.
+    """
+    full_env = {**os.environ, **(env or {})}
+    proc = subprocess.run(
+        [cli(args[0]), *args[1:]], cwd=cwd, env=full_env, capture_output=True, text=True, timeout=timeout
+    )
+    if check and proc.returncode != 0:
+        raise AssertionError(
+            f"{' '.join(args)} exited {proc.returncode}\n--- stdout ---\n{proc.stdout[-4000:]}\n--- stderr ---\n{proc.stderr[-6000:]}"
+        )
+    return proc
+
+
+@pytest.fixture(autouse=True)
+def _isolated_caches(tmp_path_factory, monkeypatch):
+    home = tmp_path_factory.getbasetemp() / "hf_home"
+    monkeypatch.setenv("HF_HOME", str(home))
+    monkeypatch.setenv("HF_LEROBOT_HOME", str(home / "lerobot"))
+
+
+@pytest.fixture(scope="session")
+def block_world_dataset(tmp_path_factory):
+    """A tiny action-free block-world LeRobotDataset shared by the tests that only read it."""
+    from claw_dataset_tools.synthetic import make_synthetic_dataset
+
+    root = tmp_path_factory.mktemp("datasets") / "block_world"
+    make_synthetic_dataset(root, repo_id="local/block_world", num_episodes=4, episode_length=24, seed=0)
+    return "local/block_world", root
+
+
+@pytest.fixture(scope="session")
+def block_world_with_actions(tmp_path_factory):
+    """The same world with `observation.state` and `action`: a stand-in for robot demos."""
+    from claw_dataset_tools.synthetic import make_synthetic_dataset
+
+    root = tmp_path_factory.mktemp("datasets") / "block_world_actions"
+    make_synthetic_dataset(
+        root, repo_id="local/block_world_actions", num_episodes=4, episode_length=24, with_state=True, with_actions=True, seed=1
+    )
+    return "local/block_world_actions", root
