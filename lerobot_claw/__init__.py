@@ -1,0 +1,27 @@
+"""lerobot_claw: the CLAW latent action model and diffusion world model in pure torch."""
+
+from .adversarial import adversarial_weight, grad_reverse
+from .claw import CLAW
+from .lam import LatentActionModel
+from .metrics import effective_rank, mean_pairwise_cosine, psnr
+from .presets import PRESETS, build_claw
+from .sampler import probability_flow_sample, sample_from_generator
+from .uvit import UViT, structured_causal_mask
+from .vpsde import VPSDE
+
+__all__ = [
+    "CLAW",
+    "PRESETS",
+    "VPSDE",
+    "LatentActionModel",
+    "UViT",
+    "adversarial_weight",
+    "build_claw",
+    "effective_rank",
+    "grad_reverse",
+    "mean_pairwise_cosine",
+    "probability_flow_sample",
+    "psnr",
+    "sample_from_generator",
+    "structured_causal_mask",
+]

@@ -1,0 +1,63 @@
+"""Latent action model (paper §3, supplement §A.1): a ViT inverse-dynamics encoder (o_i, o_{i+1}) -> z_i.
+
+Both frames are cut into patches and embedded by one linear layer; a spatial positional embedding is
+shared by the two frames (so the same location lines up across time) and a temporal embedding tells
+them apart. A learnable action token is prepended, the sequence runs through pre-norm ViT blocks,
+and the action token's output goes through an MLP to `latent_dim` and is ℓ2-normalised.
+"""
+
+from __future__ import annotations
+
+import torch
+import torch.nn.functional as F
+from torch import Tensor, nn
+
+from .transformer import Block, check_image_geometry, init_weights, patchify
+
+
+class LatentActionModel(nn.Module):
+    def __init__(
+        self,
+        image_size: int = 64,
+        patch_size: int = 4,
+        in_channels: int = 3,
+        dim: int = 512,
+        depth: int = 8,
+        heads: int = 8,
+        mlp_ratio: float = 4.0,
+        latent_dim: int = 32,
+    ):
+        super().__init__()
+        check_image_geometry(image_size, patch_size)
+        self.image_size, self.patch_size, self.in_channels = image_size, patch_size, in_channels
+        self.latent_dim = latent_dim
+        self.num_patches = (image_size // patch_size) ** 2
+        self.patch_embed = nn.Linear(patch_size * patch_size * in_channels, dim)
+        self.pos_spatial = nn.Parameter(torch.zeros(1, 1, self.num_patches, dim))
+        self.pos_temporal = nn.Parameter(torch.zeros(1, 2, 1, dim))
+        self.action_token = nn.Parameter(torch.zeros(1, 1, dim))
+        self.blocks = nn.ModuleList(Block(dim, heads, mlp_ratio) for _ in range(depth))
+        self.norm = nn.LayerNorm(dim)
+        self.head = nn.Sequential(nn.Linear(dim, dim), nn.GELU(approximate="tanh"), nn.Linear(dim, latent_dim))
+        self.apply(init_weights)
+        for p in (self.pos_spatial, self.pos_temporal, self.action_token):
+            nn.init.trunc_normal_(p, std=0.02)
+
+    def forward(self, o_prev: Tensor, o_next: Tensor) -> Tensor:
+        """(B, C, H, W) x2 in [-1, 1] -> (B, latent_dim) with unit ℓ2 norm."""
+        if o_prev.shape != o_next.shape:
+            raise ValueError(f"LAM frames must have the same shape, got {tuple(o_prev.shape)} and {tuple(o_next.shape)}")
+        expected = (self.in_channels, self.image_size, self.image_size)
+        if tuple(o_prev.shape[1:]) != expected:
+            raise ValueError(f"LAM expects frames of shape (B, {expected}), got {tuple(o_prev.shape)}; resize first")
+        b = o_prev.shape[0]
+        frames = torch.stack([o_prev, o_next], dim=1)  # (B, 2, C, H, W)
+        x = self.patch_embed(patchify(frames, self.patch_size))  # (B, 2, N, D)
+        x = x + self.pos_spatial + self.pos_temporal
+        x = x.flatten(1, 2)  # (B, 2N, D)
+        x = torch.cat([self.action_token.expand(b, -1, -1).to(x.dtype), x], dim=1)  # (B, 1 + 2N, D)
+        for block in self.blocks:
+            x = block(x)
+        z = self.head(self.norm(x[:, 0]))  # (B, latent_dim)
+        # Normalise in fp32 so unit norm holds to fp32 precision under bf16 autocast too.
+        return F.normalize(z.float(), dim=-1)

@@ -1,0 +1,149 @@
+"""U-ViT diffusion world model (Bao et al. 2023) with the paper's structured causal mask.
+
+Token sequence (paper §3.1): [t_τ, z_i..z_{i+c-1}, o_i patches, x_{i+1}..x_{i+c} noisy patches].
+Time is a token (sinusoidal embedding -> MLP), latent actions are projected to the model width, and
+frames share one patch embedding with a spatial positional embedding shared by all frames plus a
+per-frame embedding (index 0 = o_i, j = target frame j). Long skips: in-blocks -> mid-block ->
+out-blocks, each out-block fusing the mirrored in-block output by concat + linear. The output is
+ε for every noisy patch, unpatchified and passed through a 3x3 conv as in U-ViT.
+
+Mask (True = may attend), chosen so that target frame j depends only on (t, o_i, z_1..z_j, x_j):
+  t          -> t
+  action k   -> t, actions ≤ k
+  o_i tokens -> t, o_i
+  noisy j    -> t, actions ≤ j, o_i, noisy tokens of frame j
+No token ever reads a later action or another target frame, so perturbing z_{k>j} or x_{k>j} leaves
+frame j's output bit-for-bit unchanged. In the z-only pass (`cond=None`) the o_i tokens are left out
+of the sequence entirely rather than masked, so nothing about o_i (not even its positional
+embedding) reaches the other tokens and the pass is cheaper.
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import Tensor, nn
+
+from .transformer import Block, check_image_geometry, init_weights, patchify, timestep_embedding, unpatchify
+
+
+def structured_causal_mask(
+    num_actions: int, num_patches: int, with_cond: bool, device: torch.device | str | None = None
+) -> Tensor:
+    """Boolean (L, L) attention mask for the sequence above, True = may attend.
+
+    L = 1 + num_actions + (num_patches if with_cond) + num_actions * num_patches.
+    """
+    c, n = num_actions, num_patches
+    # kind: 0 = time, 1 = action, 2 = o_i, 3 = noisy; idx: 1-based action / target-frame index.
+    kinds = [torch.zeros(1, dtype=torch.long), torch.ones(c, dtype=torch.long)]
+    idxs = [torch.zeros(1, dtype=torch.long), torch.arange(1, c + 1)]
+    if with_cond:
+        kinds.append(torch.full((n,), 2))
+        idxs.append(torch.zeros(n, dtype=torch.long))
+    kinds.append(torch.full((c * n,), 3))
+    idxs.append(torch.arange(1, c + 1).repeat_interleave(n))
+    kind, idx = torch.cat(kinds), torch.cat(idxs)
+    qk, qi = kind[:, None], idx[:, None]
+    kk, ki = kind[None, :], idx[None, :]
+    to_time = kk == 0
+    action_rows = (qk == 1) & (kk == 1) & (ki <= qi)
+    cond_rows = (qk == 2) & (kk == 2)
+    noisy_rows = (qk == 3) & ((kk == 2) | ((kk == 1) & (ki <= qi)) | ((kk == 3) & (ki == qi)))
+    mask = to_time | action_rows | cond_rows | noisy_rows
+    return mask.to(device) if device is not None else mask
+
+
+class UViT(nn.Module):
+    def __init__(
+        self,
+        image_size: int = 64,
+        patch_size: int = 4,
+        in_channels: int = 3,
+        dim: int = 512,
+        depth: int = 12,
+        heads: int = 8,
+        mlp_ratio: float = 4.0,
+        latent_dim: int = 32,
+        max_actions: int = 4,
+        final_conv: bool = True,
+    ):
+        super().__init__()
+        check_image_geometry(image_size, patch_size)
+        if depth < 2 or depth % 2:
+            raise ValueError(f"U-ViT depth must be an even number >= 2 (in/out halves), got {depth}")
+        self.image_size, self.patch_size, self.in_channels = image_size, patch_size, in_channels
+        self.dim, self.latent_dim, self.max_actions = dim, latent_dim, max_actions
+        self.num_patches = (image_size // patch_size) ** 2
+        patch_dim = patch_size * patch_size * in_channels
+        self.patch_embed = nn.Linear(patch_dim, dim)
+        self.time_embed = nn.Sequential(nn.Linear(dim, 4 * dim), nn.SiLU(), nn.Linear(4 * dim, dim))
+        self.action_embed = nn.Linear(latent_dim, dim)
+        self.pos_action = nn.Parameter(torch.zeros(1, max_actions, dim))
+        self.pos_spatial = nn.Parameter(torch.zeros(1, 1, self.num_patches, dim))
+        self.pos_frame = nn.Parameter(torch.zeros(1, max_actions + 1, 1, dim))
+        self.in_blocks = nn.ModuleList(Block(dim, heads, mlp_ratio) for _ in range(depth // 2))
+        self.mid_block = Block(dim, heads, mlp_ratio)
+        self.out_blocks = nn.ModuleList(Block(dim, heads, mlp_ratio, skip=True) for _ in range(depth // 2))
+        self.norm = nn.LayerNorm(dim)
+        self.decoder_pred = nn.Linear(dim, patch_dim)
+        self.final_layer = nn.Conv2d(in_channels, in_channels, 3, padding=1) if final_conv else nn.Identity()
+        self.apply(init_weights)
+        for p in (self.pos_action, self.pos_spatial, self.pos_frame):
+            nn.init.trunc_normal_(p, std=0.02)
+        self._masks: dict[tuple, Tensor] = {}
+
+    @property
+    def num_skips(self) -> int:
+        return len(self.out_blocks)
+
+    def mask(self, num_actions: int, with_cond: bool, device: torch.device) -> Tensor:
+        key = (num_actions, with_cond, str(device))
+        if key not in self._masks:
+            self._masks[key] = structured_causal_mask(num_actions, self.num_patches, with_cond, device)
+        return self._masks[key]
+
+    def _check(self, x_t: Tensor, t: Tensor, z: Tensor, cond: Tensor | None) -> None:
+        if x_t.dim() != 5:
+            raise ValueError(f"x_t must be (B, c, C, H, W), got {tuple(x_t.shape)}")
+        b, c = x_t.shape[:2]
+        frame = (self.in_channels, self.image_size, self.image_size)
+        if tuple(x_t.shape[2:]) != frame:
+            raise ValueError(f"world model frames must be {frame}, got {tuple(x_t.shape[2:])}; resize first")
+        if not 1 <= c <= self.max_actions:
+            raise ValueError(f"{c} target frames / action tokens but the world model allows 1..{self.max_actions} (max_actions)")
+        if tuple(z.shape) != (b, c, self.latent_dim):
+            raise ValueError(f"z must be (B={b}, c={c}, latent_dim={self.latent_dim}), got {tuple(z.shape)}")
+        if tuple(t.shape) != (b,):
+            raise ValueError(f"t must have shape (B={b},), got {tuple(t.shape)}")
+        if cond is not None and tuple(cond.shape) != (b, *frame):
+            raise ValueError(f"cond must be (B={b}, {frame}), got {tuple(cond.shape)}")
+
+    def forward(self, x_t: Tensor, t: Tensor, z: Tensor, cond: Tensor | None) -> Tensor:
+        """x_t (B, c, C, H, W), t (B,), z (B, c, latent_dim), cond (B, C, H, W) or None -> ε (B, c, C, H, W)."""
+        self._check(x_t, t, z, cond)
+        b, c = x_t.shape[:2]
+        n = self.num_patches
+        time_tok = self.time_embed(timestep_embedding(t, self.dim).to(x_t.dtype))[:, None]  # (B, 1, D)
+        act_tok = self.action_embed(z.to(x_t.dtype)) + self.pos_action[:, :c]  # (B, c, D)
+        noisy = self.patch_embed(patchify(x_t, self.patch_size))  # (B, c, N, D)
+        noisy = (noisy + self.pos_spatial + self.pos_frame[:, 1 : c + 1]).flatten(1, 2)  # (B, cN, D)
+        parts = [time_tok, act_tok]
+        if cond is not None:
+            cond_tok = self.patch_embed(patchify(cond, self.patch_size)) + self.pos_spatial[:, 0] + self.pos_frame[:, 0]
+            parts.append(cond_tok)  # (B, N, D)
+        parts.append(noisy)
+        # Under autocast the projections return bf16 while the embeddings are fp32; keep one dtype.
+        dtype = noisy.dtype
+        x = torch.cat([p.to(dtype) for p in parts], dim=1)  # (B, L, D)
+        mask = self.mask(c, cond is not None, x.device)
+        skips = []
+        for block in self.in_blocks:
+            x = block(x, mask)
+            skips.append(x)
+        x = self.mid_block(x, mask)
+        for block in self.out_blocks:
+            x = block(x, mask, skips.pop())
+        x = self.decoder_pred(self.norm(x[:, -c * n :]))  # (B, cN, p*p*C)
+        frames = unpatchify(x.view(b, c, n, -1), self.patch_size, self.in_channels, self.image_size, self.image_size)
+        out = self.final_layer(frames.flatten(0, 1))  # conv mixes pixels within a frame only
+        return out.view(b, c, self.in_channels, self.image_size, self.image_size)
