@@ -4,6 +4,7 @@ from .adversarial import adversarial_weight, grad_reverse
 from .claw import CLAW
 from .lam import LatentActionModel
 from .metrics import effective_rank, mean_pairwise_cosine, psnr
+from .planner import CEMResult, mpc_cem, nearest_neighbour_actions, run_mpc
 from .presets import PRESETS, build_claw
 from .sampler import probability_flow_sample, sample_from_generator
 from .uvit import UViT, structured_causal_mask
@@ -11,6 +12,7 @@ from .vpsde import VPSDE
 
 __all__ = [
     "CLAW",
+    "CEMResult",
     "PRESETS",
     "VPSDE",
     "LatentActionModel",
@@ -20,8 +22,11 @@ __all__ = [
     "effective_rank",
     "grad_reverse",
     "mean_pairwise_cosine",
+    "mpc_cem",
+    "nearest_neighbour_actions",
     "probability_flow_sample",
     "psnr",
+    "run_mpc",
     "sample_from_generator",
     "structured_causal_mask",
 ]

@@ -1,0 +1,108 @@
+"""U-ViT world model: the structured causal mask holds exactly, and the long skips are wired as in U-ViT."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+
+from lerobot_claw import UViT, structured_causal_mask
+
+
+def tiny_uvit(**kw) -> UViT:
+    torch.manual_seed(0)
+    return UViT(image_size=8, patch_size=4, dim=32, depth=4, heads=2, latent_dim=6, max_actions=4, **kw).eval()
+
+
+def inputs(b: int = 2, c: int = 4, seed: int = 1):
+    g = torch.Generator().manual_seed(seed)
+    return (
+        torch.randn(b, c, 3, 8, 8, generator=g),
+        torch.rand(b, generator=g),
+        torch.randn(b, c, 6, generator=g),
+        torch.randn(b, 3, 8, 8, generator=g),
+    )
+
+
+@pytest.mark.parametrize("with_cond", [True, False])
+def test_later_actions_and_frames_do_not_reach_earlier_frames(with_cond):
+    model = tiny_uvit()
+    x, t, z, cond = inputs()
+    cond = cond if with_cond else None
+    base = model(x, t, z, cond)
+    for j in range(4):  # perturb everything from transition j+1 on; frames 0..j must be bit-identical
+        z2, x2 = z.clone(), x.clone()
+        z2[:, j + 1 :] += 5.0
+        x2[:, j + 1 :] = torch.randn_like(x2[:, j + 1 :]) * 3
+        out = model(x2, t, z2, cond)
+        assert torch.equal(out[:, : j + 1], base[:, : j + 1]), f"frames <= {j} changed (with_cond={with_cond})"
+        if j < 3:
+            assert not torch.allclose(out[:, j + 1 :], base[:, j + 1 :]), "later frames must see their inputs"
+
+
+@pytest.mark.parametrize("with_cond", [True, False])
+def test_earlier_action_changes_every_later_frame(with_cond):
+    model = tiny_uvit()
+    x, t, z, cond = inputs()
+    cond = cond if with_cond else None
+    base = model(x, t, z, cond)
+    z2 = z.clone()
+    z2[:, 0] += 1.0
+    out = model(x, t, z2, cond)
+    for j in range(4):
+        assert not torch.allclose(out[:, j], base[:, j]), f"frame {j} ignores the first action"
+
+
+def test_cond_frame_reaches_targets_and_z_only_pass_ignores_it():
+    model = tiny_uvit()
+    x, t, z, cond = inputs()
+    assert not torch.allclose(model(x, t, z, cond), model(x, t, z, cond + 1.0))
+    assert not torch.allclose(model(x, t, z, cond), model(x, t, z, None))
+
+
+def test_mask_layout_matches_the_documented_rules():
+    c, n = 3, 2
+    m = structured_causal_mask(c, n, with_cond=True)
+    assert m.shape == (1 + c + n + c * n,) * 2 and m.dtype == torch.bool
+    t, acts, cond = 0, [1, 2, 3], [4, 5]
+    frame = {j: [6 + 2 * (j - 1), 7 + 2 * (j - 1)] for j in (1, 2, 3)}
+    assert m[t].nonzero().flatten().tolist() == [t]
+    assert m[acts[1]].nonzero().flatten().tolist() == [t, 1, 2]
+    assert m[cond[0]].nonzero().flatten().tolist() == [t, *cond]
+    assert m[frame[2][0]].nonzero().flatten().tolist() == [t, 1, 2, *cond, *frame[2]]
+    m0 = structured_causal_mask(c, n, with_cond=False)
+    assert m0.shape == (1 + c + c * n,) * 2
+    assert m0[1 + c].nonzero().flatten().tolist() == [0, 1, 1 + c, 2 + c]  # frame 1: t, z_1, its own 2 tokens
+
+
+def test_long_skip_count_and_shapes():
+    model = UViT(image_size=8, patch_size=4, dim=32, depth=6, heads=2, latent_dim=6)
+    assert model.num_skips == 3 == len(model.in_blocks) == len(model.out_blocks)
+    for block in model.out_blocks:
+        assert isinstance(block.skip_linear, torch.nn.Linear) and block.skip_linear.in_features == 2 * 32
+    assert all(b.skip_linear is None for b in model.in_blocks) and model.mid_block.skip_linear is None
+
+
+def test_skips_carry_signal():
+    # Zeroing the half of each skip_linear that reads the in-block output must change the output.
+    model = tiny_uvit()
+    x, t, z, cond = inputs()
+    base = model(x, t, z, cond)
+    with torch.no_grad():
+        for block in model.out_blocks:
+            block.skip_linear.weight[:, 32:] = 0
+    assert not torch.allclose(model(x, t, z, cond), base)
+
+
+def test_shapes_dtype_and_bad_inputs():
+    model = tiny_uvit()
+    x, t, z, cond = inputs(c=2)
+    out = model(x, t, z, cond)
+    assert out.shape == x.shape and torch.isfinite(out).all()
+    with torch.autocast("cpu", dtype=torch.bfloat16):
+        assert model(x, t, z, cond).shape == x.shape
+    with pytest.raises(ValueError, match="max_actions"):
+        model(torch.randn(1, 5, 3, 8, 8), torch.rand(1), torch.randn(1, 5, 6), None)
+    with pytest.raises(ValueError, match="resize"):
+        model(torch.randn(1, 2, 3, 16, 16), torch.rand(1), torch.randn(1, 2, 6), None)
+    with pytest.raises(ValueError, match="divisible"):
+        UViT(image_size=10, patch_size=4)
