@@ -1,0 +1,288 @@
+"""`claw-demo`: the paper's story end to end, on a simulated UR5, through the project's public commands.
+
+play video (robot arm + a second "hand" embodiment, no actions) → merge → train `claw` →
+`claw-diagnose` → `claw-relabel` (latent actions) → pretrain `claw_act` on the latents → 20 teleop
+demos per task → fine-tune `claw_act` and train the scratch baseline per task → `lerobot-eval` both
+on Push / Cover / Push-Cover → `claw-viz` recording → report (Table 3 layout, diagnostics, timings).
+
+Examples:
+
+```bash
+claw-demo                                   # CPU default into outputs/claw-demo (≈ 30 min on 2 cores)
+claw-demo --quick --output_dir=/tmp/smoke   # every stage with tiny sizes (CI smoke test, ≤ 3 min)
+claw-demo --preset=gpu --device=cuda        # paper-sized CLAW, ImageNet ResNet-18 in ACT
+claw-demo --redo=[train_claw]               # force one stage (and nothing else) to run again
+claw-demo --dry_run=true                    # print the stage commands without running them
+```
+
+Rerunning with the same `--output_dir` resumes: finished stages are skipped, an interrupted stage is
+cleaned up and redone. Sizes of a finished run are not rechecked — use a new folder for a new preset.
+"""
+
+
+import json
+import logging
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from lerobot.configs import parser
+
+from claw_pipeline.presets import TASKS, Preset, get_preset
+from claw_pipeline.report import build_report, read_progress_scores, render_markdown, write_report
+from claw_pipeline.stages import Stage, StageFailed, StageRunner, cli
+
+CKPT = Path("checkpoints/last/pretrained_model")
+IMAGENET_WEIGHTS = "ResNet18_Weights.IMAGENET1K_V1"
+
+
+@dataclass
+class DemoConfig:
+    # Where everything goes (datasets/, train/, eval/, viz/, logs/, report.md, report.json).
+    output_dir: Path = Path("outputs/claw-demo")
+    # Size preset: cpu (default, ≤ 30 min on 2 cores) | quick (CI smoke test) | gpu.
+    preset: str = "cpu"
+    # Shorthand for --preset=quick.
+    quick: bool = False
+    # Torch device for training and evaluation; default: the preset's (cpu, or cuda for gpu).
+    device: str | None = None
+    # Tasks to fine-tune and evaluate on (default: the paper's three).
+    tasks: list[str] = field(default_factory=lambda: list(TASKS))
+    # Use torchvision's ImageNet ResNet-18 in ACT (needs the weights download or a cached file in
+    # $TORCH_HOME/hub/checkpoints); default: on for the gpu preset, off otherwise.
+    imagenet_backbone: bool | None = None
+    # Overrides of the preset's sizes (null = the preset's value).
+    play_episodes: int | None = None
+    demo_episodes: int | None = None
+    eval_episodes: int | None = None
+    claw_steps: int | None = None
+    pretrain_steps: int | None = None
+    finetune_steps: int | None = None
+    scratch_steps: int | None = None
+    # Seed of every lerobot-train run.
+    seed: int = 1000
+    # Stage names to run again even if they finished.
+    redo: list[str] = field(default_factory=list)
+    # Write the Rerun recording of the run.
+    viz: bool = True
+    # Show the children's full output instead of their progress lines (everything is in logs/).
+    verbose: bool = False
+    # Print the stage list and commands, run nothing.
+    dry_run: bool = False
+
+    def resolved_preset(self) -> Preset:
+        preset = get_preset("quick" if self.quick else self.preset)
+        preset = preset.with_overrides(
+            play_episodes=self.play_episodes, demo_episodes=self.demo_episodes, eval_episodes=self.eval_episodes,
+            claw_steps=self.claw_steps, pretrain_steps=self.pretrain_steps, finetune_steps=self.finetune_steps,
+            scratch_steps=self.scratch_steps, device=self.device,
+        )
+        bad = [t for t in self.tasks if t not in TASKS]
+        if bad or not self.tasks:
+            raise ValueError(f"--tasks={self.tasks} must be a non-empty subset of {list(TASKS)}")
+        return preset
+
+
+class Pipeline:
+    """Builds the stage list of one demo run; every path of the run is an attribute here."""
+
+    def __init__(self, cfg: DemoConfig):
+        self.cfg = cfg
+        self.p = cfg.resolved_preset()
+        self.root = Path(cfg.output_dir).resolve()
+        self.imagenet = cfg.imagenet_backbone if cfg.imagenet_backbone is not None else self.p.name == "gpu"
+        d = self.root / "datasets"
+        self.play = {emb: (f"local/claw_demo_play_{emb}", d / f"play_{emb}") for emb in ("ur5e", "hand")}
+        self.merged = ("local/claw_demo_play", d / "play")
+        self.latent = ("local/claw_demo_play_latent", d / "play_latent")
+        self.demos = {t: (f"local/claw_demo_{t}", d / f"demos_{t}") for t in cfg.tasks}
+        t = self.root / "train"
+        self.claw_run, self.pretrain_run = t / "claw", t / "claw_act_pretrain"
+        self.finetune_runs = {task: t / f"claw_act_{task}" for task in cfg.tasks}
+        self.scratch_runs = {task: t / f"scratch_{task}" for task in cfg.tasks}
+        self.diagnostics = self.root / "diagnostics" / "claw_diagnose.json"
+        self.evals = {row: {task: self.root / "eval" / f"{row}_{task}" for task in cfg.tasks}
+                      for row in ("scratch", "claw_act")}
+        self.rrd = self.root / "viz" / "claw_demo.rrd"
+
+    # --- command builders -------------------------------------------------------------------------
+    def _train(self, out: Path, dataset: tuple[str, Path], steps: int, batch: int, policy: list[str]) -> list[str]:
+        return [
+            cli("lerobot-train"), *policy,
+            f"--dataset.repo_id={dataset[0]}", f"--dataset.root={dataset[1]}", "--dataset.video_backend=pyav",
+            f"--output_dir={out}", f"--steps={steps}", f"--batch_size={batch}", f"--save_freq={steps}",
+            f"--log_freq={max(1, min(50, steps // 10))}", "--num_workers=0", f"--seed={self.cfg.seed}",
+            f"--policy.device={self.p.device}", "--policy.push_to_hub=false", "--wandb.enable=false",
+        ]
+
+    def _act_policy(self, stage: str) -> list[str]:
+        backbone = IMAGENET_WEIGHTS if self.imagenet else "null"
+        return ["--policy.type=claw_act", f"--policy.stage={stage}", *self.p.act_args,
+                f"--policy.pretrained_backbone_weights={backbone}"]
+
+    def _eval(self, ckpt: Path, task: str, out: Path) -> list[str]:
+        return [
+            cli("lerobot-eval"), f"--policy.path={ckpt}", "--env.type=claw_ur5", f"--env.task={task}",
+            f"--eval.n_episodes={self.p.eval_episodes}",
+            f"--eval.batch_size={min(self.p.eval_batch_size, self.p.eval_episodes)}",
+            "--eval.use_async_envs=false", f"--policy.device={self.p.device}", f"--output_dir={out}",
+        ]
+
+    # --- stages -------------------------------------------------------------------------------------
+    def stages(self) -> list[Stage]:
+        p, s = self.p, []
+        for emb, (repo, root) in self.play.items():
+            s.append(Stage(f"record_play_{emb}", f"record {p.play_episodes} play episodes ({emb})", root,
+                           [cli("claw-sim-record"), "--mode=play", f"--embodiment={emb}",
+                            f"--episodes={p.play_episodes}", f"--repo_id={repo}", f"--root={root}",
+                            *p.extra_record_args],
+                           check=_dataset_check(root)))
+        repos = ",".join(r for r, _ in self.play.values())
+        roots = ",".join(str(r) for _, r in self.play.values())
+        s.append(Stage("merge_play", "merge robot + hand play", self.merged[1],
+                       [cli("lerobot-edit-dataset"), f"--new_repo_id={self.merged[0]}", f"--new_root={self.merged[1]}",
+                        "--operation.type=merge", f"--operation.repo_ids=[{repos}]", f"--operation.roots=[{roots}]"],
+                       check=_dataset_check(self.merged[1])))
+        s.append(Stage("train_claw", f"train claw ({p.claw_steps} steps)", self.claw_run,
+                       self._train(self.claw_run, self.merged, p.claw_steps, p.claw_batch_size,
+                                   ["--policy.type=claw", *p.claw_args]),
+                       check=_ckpt_check(self.claw_run)))
+        claw_ckpt = self.claw_run / CKPT
+        s.append(Stage("diagnose_claw", "claw-diagnose (ΔPSNR, leakage, latent spread)", self.diagnostics,
+                       [cli("claw-diagnose"), f"--policy.path={claw_ckpt}", f"--dataset.repo_id={self.merged[0]}",
+                        f"--dataset.root={self.merged[1]}", f"--output={self.diagnostics}"],
+                       check=_json_check(self.diagnostics)))
+        s.append(Stage("relabel", "claw-relabel play → latent actions", self.latent[1],
+                       [cli("claw-relabel"), f"--dataset.repo_id={self.merged[0]}", f"--dataset.root={self.merged[1]}",
+                        f"--policy.path={claw_ckpt}", f"--output_repo_id={self.latent[0]}",
+                        f"--output_root={self.latent[1]}"],
+                       check=_dataset_check(self.latent[1])))
+        s.append(Stage("pretrain_claw_act", f"pretrain claw_act on latents ({p.pretrain_steps} steps)",
+                       self.pretrain_run,
+                       self._train(self.pretrain_run, self.latent, p.pretrain_steps, p.act_batch_size,
+                                   self._act_policy("pretrain")),
+                       check=_ckpt_check(self.pretrain_run)))
+        for task, (repo, root) in self.demos.items():
+            s.append(Stage(f"record_demos_{task}", f"record {p.demo_episodes} teleop demos ({task})", root,
+                           [cli("claw-sim-record"), f"--task={task}", f"--episodes={p.demo_episodes}",
+                            f"--repo_id={repo}", f"--root={root}", *p.extra_record_args],
+                           check=_dataset_check(root)))
+        for task, (repo, root) in self.demos.items():
+            ft = self.finetune_runs[task]
+            s.append(Stage(f"finetune_{task}", f"fine-tune claw_act on {task} ({p.finetune_steps} steps)", ft,
+                           self._train(ft, (repo, root), p.finetune_steps, p.act_batch_size,
+                                       [f"--policy.path={self.pretrain_run / CKPT}", "--policy.stage=finetune"]),
+                           check=_ckpt_check(ft)))
+            sc = self.scratch_runs[task]
+            s.append(Stage(f"scratch_{task}", f"train scratch ACT on {task} ({p.scratch_steps} steps)", sc,
+                           self._train(sc, (repo, root), p.scratch_steps, p.act_batch_size,
+                                       self._act_policy("scratch")),
+                           check=_ckpt_check(sc)))
+        for task in self.cfg.tasks:
+            for row, run in (("scratch", self.scratch_runs[task]), ("claw_act", self.finetune_runs[task])):
+                out = self.evals[row][task]
+                s.append(Stage(f"eval_{row}_{task}", f"lerobot-eval {row} on {task} ({p.eval_episodes} trials)", out,
+                               self._eval(run / CKPT, task, out), check=_eval_check(out)))
+        if self.cfg.viz:
+            first_task = self.cfg.tasks[0]
+            viz = [cli("claw-viz"), "--view=all", f"--dataset.repo_id={self.latent[0]}",
+                   f"--dataset.root={self.latent[1]}", f"--claw_path={claw_ckpt}",
+                   f"--policy_path={self.finetune_runs[first_task] / CKPT}", f"--task={first_task}",
+                   "--episode=0", f"--target_episode={p.play_episodes}", f"--horizon={p.viz_horizon}",
+                   f"--device={p.device}", f"--output={self.rrd}"]
+            if p.viz_sampling_steps is not None:
+                viz.append(f"--num_sampling_steps={p.viz_sampling_steps}")
+            s.append(Stage("viz", "claw-viz: episode, imagination, transfer, retrieval, policy", self.rrd, viz))
+        return s
+
+    def paths(self) -> dict[str, str]:
+        out = {"claw checkpoint": self.claw_run / CKPT, "claw_act pretrained": self.pretrain_run / CKPT}
+        for task in self.cfg.tasks:
+            out[f"claw_act fine-tuned ({task})"] = self.finetune_runs[task] / CKPT
+            out[f"scratch ({task})"] = self.scratch_runs[task] / CKPT
+        for emb, (_, root) in self.play.items():
+            out[f"play dataset ({emb})"] = root
+        out["merged play dataset"] = self.merged[1]
+        out["relabelled play dataset"] = self.latent[1]
+        for task, (_, root) in self.demos.items():
+            out[f"demos ({task})"] = root
+        out["diagnostics"] = self.diagnostics
+        if self.cfg.viz:
+            out["rerun recording"] = self.rrd
+        out["logs"] = self.root / "logs"
+        return {k: str(v) for k, v in out.items()}
+
+
+def _dataset_check(root: Path):
+    def check() -> None:
+        info = root / "meta" / "info.json"
+        if not info.is_file():
+            raise FileNotFoundError(f"no LeRobotDataset at {root} (missing {info})")
+        if json.loads(info.read_text()).get("total_frames", 0) <= 0:
+            raise ValueError(f"the dataset at {root} has no frames")
+    return check
+
+
+def _ckpt_check(run: Path):
+    def check() -> None:
+        weights = run / CKPT / "model.safetensors"
+        if not weights.is_file():
+            raise FileNotFoundError(f"no checkpoint weights at {weights}")
+    return check
+
+
+def _json_check(path: Path):
+    def check() -> None:
+        json.loads(Path(path).read_text())
+    return check
+
+
+def _eval_check(out: Path):
+    def check() -> None:
+        read_progress_scores(out / "eval_info.json")
+    return check
+
+
+def run_demo(cfg: DemoConfig) -> dict:
+    """Runs (or resumes) the pipeline and writes the report; returns the report dict."""
+    start = time.perf_counter()
+    pipe = Pipeline(cfg)
+    stages = pipe.stages()
+    if cfg.dry_run:
+        for i, st in enumerate(stages, 1):
+            print(f"[{i}/{len(stages)}] {st.name}: {st.title}\n    $ {' '.join(st.command or [])}")
+        return {}
+    pipe.root.mkdir(parents=True, exist_ok=True)
+    (pipe.root / "datasets").mkdir(exist_ok=True)
+    (pipe.root / "diagnostics").mkdir(exist_ok=True)
+    (pipe.root / "viz").mkdir(exist_ok=True)
+    print(f"claw-demo: preset {pipe.p.name}, {len(stages)} stages, output {pipe.root}", flush=True)
+    results = StageRunner(pipe.root, verbose=cfg.verbose, redo=set(cfg.redo)).run_all(stages)
+    report = build_report(
+        preset=pipe.p.name,
+        tasks=list(cfg.tasks),
+        eval_infos={row: {t: d / "eval_info.json" for t, d in per.items()} for row, per in pipe.evals.items()},
+        diagnostics_path=pipe.diagnostics,
+        stages=[{"name": r.name, "title": r.title, "status": r.status, "wall_s": r.wall_s} for r in results],
+        paths=pipe.paths(),
+        total_wall_s=time.perf_counter() - start,
+    )
+    js, md = write_report(report, pipe.root)
+    print("\n" + render_markdown(report))
+    print(f"report: {md}\n        {js}", flush=True)
+    return report
+
+
+@parser.wrap()
+def main(cfg: DemoConfig) -> None:
+    logging.basicConfig(level=logging.INFO, format="%(message)s")
+    try:
+        run_demo(cfg)
+    except StageFailed as exc:
+        raise SystemExit(f"claw-demo: stage failed\n{exc}\nFix the cause and rerun the same command to resume.") from None
+    except ValueError as exc:
+        raise SystemExit(f"claw-demo: {exc}") from None
+
+
+if __name__ == "__main__":
+    main()

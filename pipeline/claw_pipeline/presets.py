@@ -1,0 +1,123 @@
+"""Size presets of the `claw-demo` pipeline: how much data, how many steps, how big the models are.
+
+`cpu` is the default (the README's main job, budgeted for ≤ 30 min on 2 cores), `quick` is the CI
+smoke test (≤ 3 min: every stage runs, the numbers are too small to mean anything), `gpu` is for a
+user with an accelerator (the paper-sized CLAW, an ImageNet ResNet-18 in ACT, more data and steps).
+Every number can be overridden from the command line (see `claw_pipeline.demo.DemoConfig`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+
+TASKS = ("push_duck", "cover_duck", "push_and_cover_duck")
+TASK_TITLES = {"push_duck": "Push", "cover_duck": "Cover", "push_and_cover_duck": "Push-Cover"}
+
+
+@dataclass(frozen=True)
+class Preset:
+    """One consistent set of sizes for every stage (steps are optimiser steps of lerobot-train)."""
+
+    name: str
+    # Data.
+    play_episodes: int  # per embodiment (robot arm and the second "hand" embodiment)
+    demo_episodes: int  # teleoperated demos per task (the paper: 20)
+    eval_episodes: int  # lerobot-eval trials per task and policy (the paper: 10)
+    eval_batch_size: int
+    # CLAW world model + LAM.
+    claw_steps: int
+    claw_batch_size: int
+    claw_args: tuple[str, ...]
+    # claw_act (ACT on latents, then on the demos).
+    pretrain_steps: int
+    finetune_steps: int
+    scratch_steps: int
+    act_batch_size: int
+    act_args: tuple[str, ...]
+    # Visualisation.
+    viz_horizon: int
+    viz_sampling_steps: int | None
+    device: str = "cpu"
+    extra_record_args: tuple[str, ...] = field(default_factory=tuple)
+
+    def with_overrides(self, **kwargs) -> Preset:
+        """A copy with the non-None keyword values replaced."""
+        return replace(self, **{k: v for k, v in kwargs.items() if v is not None})
+
+
+# ACT shrunk so that a step costs tens of milliseconds on a CPU core: one encoder/VAE layer, width
+# 64, chunks of 10. ResNet-18 stays (LeRobot's ACT only takes resnet backbones); that is most of the
+# parameters, and fine-tuning freezes it anyway.
+_TINY_ACT = (
+    "--policy.dim_model=64",
+    "--policy.dim_feedforward=128",
+    "--policy.n_heads=4",
+    "--policy.n_encoder_layers=1",
+    "--policy.n_decoder_layers=1",
+    "--policy.n_vae_encoder_layers=1",
+    "--policy.chunk_size=10",
+    "--policy.n_action_steps=10",
+)
+
+PRESETS: dict[str, Preset] = {
+    "quick": Preset(
+        name="quick",
+        play_episodes=2,
+        demo_episodes=2,
+        eval_episodes=2,
+        eval_batch_size=2,
+        claw_steps=4,
+        claw_batch_size=4,
+        claw_args=("--policy.preset=small",),
+        pretrain_steps=4,
+        finetune_steps=4,
+        scratch_steps=4,
+        act_batch_size=4,
+        act_args=_TINY_ACT,
+        viz_horizon=4,
+        viz_sampling_steps=4,
+    ),
+    "cpu": Preset(
+        name="cpu",
+        play_episodes=20,
+        demo_episodes=20,
+        eval_episodes=10,
+        eval_batch_size=5,
+        claw_steps=1500,
+        claw_batch_size=16,
+        claw_args=("--policy.preset=small",),
+        pretrain_steps=600,
+        finetune_steps=500,
+        scratch_steps=500,
+        act_batch_size=16,
+        act_args=_TINY_ACT,
+        viz_horizon=8,
+        viz_sampling_steps=None,
+    ),
+    "gpu": Preset(
+        name="gpu",
+        play_episodes=200,
+        demo_episodes=20,
+        eval_episodes=10,
+        eval_batch_size=10,
+        claw_steps=30000,
+        claw_batch_size=128,
+        claw_args=("--policy.preset=paper",),
+        pretrain_steps=20000,
+        finetune_steps=10000,
+        scratch_steps=10000,
+        act_batch_size=64,
+        act_args=("--policy.chunk_size=20", "--policy.n_action_steps=20"),
+        viz_horizon=16,
+        viz_sampling_steps=None,
+        device="cuda",
+    ),
+}
+
+
+def get_preset(name: str) -> Preset:
+    """The preset called `name`, or a ValueError that lists the valid names."""
+    try:
+        return PRESETS[name]
+    except KeyError:
+        raise ValueError(f"--preset={name!r} is not a preset; choose one of {sorted(PRESETS)}") from None

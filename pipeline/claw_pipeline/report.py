@@ -1,0 +1,135 @@
+"""The `claw-demo` report: the paper's Table 3 from lerobot-eval results, CLAW diagnostics, timings.
+
+The progress score of a trial is the maximum per-step reward of the episode as lerobot-eval records
+it (`eval_info.json` → `per_task[*].metrics.max_rewards`), because the `claw_ur5` env rewards each
+step with the task's stage score (0/1 for Push and Cover, 0–3 for Push-Cover); an `eval_info.json`
+that carries an explicit per-episode `progress` list takes precedence.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+from claw_pipeline.presets import TASK_TITLES
+
+# Table 3 of the paper (real UR5, 10 trials each) — printed beside our figures for orientation only.
+PAPER_TABLE3 = {
+    "scratch": {"push_duck": 0.5, "cover_duck": 0.4, "push_and_cover_duck": 0.4},
+    "claw_act": {"push_duck": 0.6, "cover_duck": 0.7, "push_and_cover_duck": 1.7},
+}
+ROW_TITLES = {"scratch": "Scratch", "claw_act": "claw_act (CLAW-pretrained)"}
+
+
+def read_progress_scores(eval_info_path: Path) -> list[float]:
+    """Per-trial progress scores from one lerobot-eval `eval_info.json` (one task)."""
+    path = Path(eval_info_path)
+    if not path.is_file():
+        raise FileNotFoundError(f"{path} is missing: the lerobot-eval stage did not write its eval_info.json")
+    info = json.loads(path.read_text())
+    scores: list[float] = []
+    if "per_task" in info:  # lerobot 0.6 layout
+        for task in info["per_task"]:
+            metrics = task.get("metrics", {})
+            scores.extend(metrics.get("progress", metrics.get("max_rewards", [])))
+    elif "per_episode" in info:  # older single-env layout
+        scores = [ep.get("progress", ep["max_reward"]) for ep in info["per_episode"]]
+    if not scores:
+        raise ValueError(f"{path} holds no per-episode results (keys: {sorted(info)})")
+    return [float(s) for s in scores]
+
+
+def summarise(scores: list[float]) -> dict[str, Any]:
+    """Mean, sample std and SEM of a list of trial scores."""
+    n = len(scores)
+    mean = sum(scores) / n
+    std = math.sqrt(sum((s - mean) ** 2 for s in scores) / (n - 1)) if n > 1 else 0.0
+    return {"mean": mean, "std": std, "sem": std / math.sqrt(n), "n": n, "scores": scores}
+
+
+def flatten_numbers(obj: Any, prefix: str = "") -> dict[str, float]:
+    """`{"a": {"b": 1.0}}` → `{"a.b": 1.0}`; keeps only finite numbers (diagnostics JSON may nest)."""
+    out: dict[str, float] = {}
+    if isinstance(obj, dict):
+        for k, v in obj.items():
+            out.update(flatten_numbers(v, f"{prefix}{k}."))
+    elif isinstance(obj, bool):
+        pass
+    elif isinstance(obj, int | float) and math.isfinite(obj):
+        out[prefix.rstrip(".")] = float(obj)
+    return out
+
+
+def build_report(
+    *,
+    preset: str,
+    tasks: list[str],
+    eval_infos: dict[str, dict[str, Path]],
+    diagnostics_path: Path | None,
+    stages: list[dict[str, Any]],
+    paths: dict[str, str],
+    total_wall_s: float,
+) -> dict[str, Any]:
+    """The report as a JSON-able dict. `eval_infos[row][task]` is an eval_info.json path."""
+    table = {row: {task: summarise(read_progress_scores(p)) for task, p in per_task.items()}
+             for row, per_task in eval_infos.items()}
+    diagnostics = {}
+    if diagnostics_path is not None and Path(diagnostics_path).is_file():
+        diagnostics = flatten_numbers(json.loads(Path(diagnostics_path).read_text()))
+    return {
+        "preset": preset,
+        "tasks": tasks,
+        "table3": table,
+        "paper_table3": PAPER_TABLE3,
+        "score": "progress score per trial = max stage score reached in the episode (0-1; Push-Cover 0-3)",
+        "diagnostics": diagnostics,
+        "stages": stages,
+        "total_wall_s": total_wall_s,
+        "paths": paths,
+    }
+
+
+def _cell(s: dict[str, Any]) -> str:
+    return f"{s['mean']:.2f} ± {s['std']:.2f} (SEM {s['sem']:.2f}, n={s['n']})"
+
+
+def render_markdown(report: dict[str, Any]) -> str:
+    """The report as Markdown: Table 3, diagnostics, stage timings, paths."""
+    tasks = report["tasks"]
+    lines = [f"# claw-demo report (preset `{report['preset']}`)", ""]
+    lines += ["## Table 3 layout: progress score, mean ± std over trials", ""]
+    lines.append("| Method | " + " | ".join(TASK_TITLES.get(t, t) for t in tasks) + " |")
+    lines.append("| --- |" + " --- |" * len(tasks))
+    for row, per_task in report["table3"].items():
+        cells = [_cell(per_task[t]) if t in per_task else "–" for t in tasks]
+        lines.append(f"| {ROW_TITLES.get(row, row)} | " + " | ".join(cells) + " |")
+    paper = report["paper_table3"]
+    for row in ("scratch", "claw_act"):
+        cells = [f"{paper[row][t]:.1f}" for t in tasks]
+        lines.append(f"| paper (real UR5): {ROW_TITLES[row]} | " + " | ".join(cells) + " |")
+    lines += ["", f"Score: {report['score']}.", ""]
+    lines += ["## CLAW diagnostics (claw-diagnose)", ""]
+    if report["diagnostics"]:
+        lines += ["| metric | value |", "| --- | --- |"]
+        lines += [f"| {k} | {v:.4g} |" for k, v in report["diagnostics"].items()]
+    else:
+        lines.append("(no diagnostics JSON was found)")
+    lines += ["", "## Wall time per stage", "", "| stage | this run | wall time (s) |", "| --- | --- | --- |"]
+    for st in report["stages"]:
+        lines.append(f"| {st['title']} | {st['status']} | {st['wall_s']:.1f} |")
+    lines += [f"| **total of the stages** | | {sum(s['wall_s'] for s in report['stages']):.1f} |",
+              f"| this invocation | | {report['total_wall_s']:.1f} |", ""]
+    lines += ["## Paths", "", "| what | path |", "| --- | --- |"]
+    lines += [f"| {k} | `{v}` |" for k, v in report["paths"].items()]
+    return "\n".join(lines) + "\n"
+
+
+def write_report(report: dict[str, Any], output_dir: Path) -> tuple[Path, Path]:
+    """Writes report.json and report.md into `output_dir`; returns both paths."""
+    output_dir = Path(output_dir)
+    js, md = output_dir / "report.json", output_dir / "report.md"
+    js.write_text(json.dumps(report, indent=2))
+    md.write_text(render_markdown(report))
+    return js, md
