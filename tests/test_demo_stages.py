@@ -1,0 +1,130 @@
+"""claw-demo's machinery without the heavy commands: resume, clean-up of half-written stages, report."""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+from pathlib import Path
+
+import pytest
+
+from claw_pipeline.demo import DemoConfig, Pipeline
+from claw_pipeline.presets import TASKS, get_preset
+from claw_pipeline.report import build_report, read_progress_scores, render_markdown, summarise
+from claw_pipeline.stages import Stage, StageFailed, StageRunner
+
+
+def _writer(path: Path, text: str, fail: bool = False) -> list[str]:
+    """A child process that writes `text` to `path` (and then fails, if asked) — a stand-in command."""
+    code = f"import pathlib, sys; p = pathlib.Path({str(path)!r}); p.write_text({text!r}); sys.exit({int(fail)})"
+    return [sys.executable, "-c", code]
+
+
+def _stages(tmp: Path, fail_second: bool = False) -> list[Stage]:
+    a, b = tmp / "out_a.txt", tmp / "out_b.txt"
+    return [
+        Stage("a", "stage a", a, _writer(a, "A")),
+        Stage("b", "stage b", b, _writer(b, "half", fail=fail_second)),
+    ]
+
+
+def test_second_run_skips_every_finished_stage(tmp_path, capsys):
+    first = StageRunner(tmp_path).run_all(_stages(tmp_path))
+    assert [r.status for r in first] == ["ran", "ran"]
+    (tmp_path / "out_a.txt").write_text("kept")  # a skipped stage must not be rerun (it would rewrite "A")
+    second = StageRunner(tmp_path).run_all(_stages(tmp_path))
+    assert [r.status for r in second] == ["skipped", "skipped"]
+    assert (tmp_path / "out_a.txt").read_text() == "kept"
+    assert [r.wall_s for r in second] == [r.wall_s for r in first]  # timings of the run that did the work
+    out = capsys.readouterr().out
+    assert "[1/2] stage a ... skipped" in out and "[2/2] stage b ... skipped" in out
+
+
+def test_failed_stage_leaves_no_marker_and_its_output_is_redone(tmp_path):
+    with pytest.raises(StageFailed, match="exited 1"):
+        StageRunner(tmp_path).run_all(_stages(tmp_path, fail_second=True))
+    assert (tmp_path / "out_b.txt").read_text() == "half"  # the half-written output is still there...
+    assert not (tmp_path / ".stages" / "b.json").exists()
+    results = StageRunner(tmp_path).run_all(_stages(tmp_path))
+    assert [r.status for r in results] == ["skipped", "ran"]  # ...and is removed and redone on resume
+    assert (tmp_path / "logs" / "b.log").exists()
+
+
+def test_marker_without_output_reruns_and_redo_forces_a_stage(tmp_path):
+    StageRunner(tmp_path).run_all(_stages(tmp_path))
+    (tmp_path / "out_a.txt").unlink()
+    assert [r.status for r in StageRunner(tmp_path).run_all(_stages(tmp_path))] == ["ran", "skipped"]
+    assert [r.status for r in StageRunner(tmp_path, redo={"b"}).run_all(_stages(tmp_path))] == ["skipped", "ran"]
+    with pytest.raises(ValueError, match="unknown stages"):
+        StageRunner(tmp_path, redo={"nope"}).run_all(_stages(tmp_path))
+
+
+def test_check_failure_is_reported_with_the_reason(tmp_path):
+    out = tmp_path / "x.txt"
+
+    def check():
+        raise FileNotFoundError("no checkpoint weights at somewhere")
+
+    with pytest.raises(StageFailed, match="no checkpoint weights"):
+        StageRunner(tmp_path).run_all([Stage("x", "stage x", out, _writer(out, "x"), check=check)])
+    assert not (tmp_path / ".stages" / "x.json").exists()
+
+
+def _eval_info(path: Path, scores: list[float]) -> Path:
+    """An eval_info.json in lerobot 0.6.1's layout (per_task → metrics → max_rewards)."""
+    path.mkdir(parents=True)
+    info = {"per_task": [{"task_group": "claw_ur5", "task_id": 0,
+                          "metrics": {"sum_rewards": scores, "max_rewards": scores, "successes": [s > 0 for s in scores]}}],
+            "overall": {"avg_max_reward": sum(scores) / len(scores)}}
+    (path / "eval_info.json").write_text(json.dumps(info))
+    return path / "eval_info.json"
+
+
+def test_report_table_has_means_spread_and_trials(tmp_path):
+    scores = {"scratch": [0.0, 1.0, 0.0, 1.0], "claw_act": [1.0, 1.0, 0.0, 1.0]}
+    long_task = [0.0, 2.0, 3.0, 1.0]
+    infos = {row: {t: _eval_info(tmp_path / f"{row}_{t}", long_task if t == "push_and_cover_duck" else s)
+                   for t in TASKS} for row, s in scores.items()}
+    diag = tmp_path / "diag.json"
+    diag.write_text(json.dumps({"delta_psnr": 1.5, "leakage": {"zonly_psnr": 12.0, "baseline": 11.0}, "note": "x"}))
+    stages = [{"name": "a", "title": "stage a", "status": "ran", "wall_s": 2.0}]
+    report = build_report(preset="quick", tasks=list(TASKS), eval_infos=infos, diagnostics_path=diag,
+                          stages=stages, paths={"rerun recording": "/x.rrd"}, total_wall_s=3.0)
+    cell = report["table3"]["claw_act"]["push_duck"]
+    assert cell["mean"] == pytest.approx(0.75) and cell["n"] == 4
+    assert cell["std"] == pytest.approx(0.5) and cell["sem"] == pytest.approx(0.25)
+    assert report["table3"]["scratch"]["push_and_cover_duck"]["mean"] == pytest.approx(1.5)
+    assert report["diagnostics"] == {"delta_psnr": 1.5, "leakage.zonly_psnr": 12.0, "leakage.baseline": 11.0}
+    md = render_markdown(report)
+    assert "| Method | Push | Cover | Push-Cover |" in md
+    assert "0.75 ± 0.50 (SEM 0.25, n=4)" in md and "1.50 ± 1.29" in md
+    assert "/x.rrd" in md and "leakage.zonly_psnr" in md
+
+
+def test_read_progress_scores_names_the_missing_file(tmp_path):
+    with pytest.raises(FileNotFoundError, match="eval_info.json"):
+        read_progress_scores(tmp_path / "nope" / "eval_info.json")
+    assert summarise([2.0])["std"] == 0.0 and math.isfinite(summarise([2.0])["sem"])
+
+
+def test_presets_and_pipeline_commands(tmp_path):
+    with pytest.raises(ValueError, match="not a preset"):
+        get_preset("huge")
+    with pytest.raises(ValueError, match="--tasks"):
+        Pipeline(DemoConfig(output_dir=tmp_path, tasks=["fly"]))
+    pipe = Pipeline(DemoConfig(output_dir=tmp_path, quick=True, eval_episodes=3))
+    stages = {s.name: s for s in pipe.stages()}
+    # The paper's protocol: robot + hand play, 3 fine-tunes, 3 scratch runs, 6 evals, the recording.
+    assert {"record_play_ur5e", "record_play_hand", "merge_play", "train_claw", "diagnose_claw", "relabel",
+            "pretrain_claw_act", "viz"} <= set(stages)
+    assert sum(n.startswith("eval_") for n in stages) == 6
+    ev = stages["eval_claw_act_cover_duck"].command
+    assert "--eval.n_episodes=3" in ev and "--env.type=claw_ur5" in ev and "--env.task=cover_duck" in ev
+    ft = stages["finetune_push_duck"].command
+    assert "--policy.stage=finetune" in ft and any(a.startswith("--policy.path=") for a in ft)
+    assert "--policy.pretrained_backbone_weights=null" in stages["scratch_push_duck"].command
+    gpu = Pipeline(DemoConfig(output_dir=tmp_path, preset="gpu"))
+    assert any("IMAGENET1K_V1" in a for a in next(s for s in gpu.stages() if s.name == "scratch_push_duck").command)
+    # Every command is a console script of this venv.
+    assert all(Path(s.command[0]).parent == Path(sys.executable).parent for s in stages.values())
