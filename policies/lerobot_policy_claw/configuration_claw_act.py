@@ -1,1 +1,103 @@
-# placeholder: being written
+"""Configuration of `claw_act`: LeRobot's ACT pretrained on CLAW latent actions, then fine-tuned.
+
+The paper's real-world protocol (§4.3.2 and the supplement "Latent Action Policy Training Pipeline"):
+pretrain an ACT policy to predict the LAM's 32-d unit-norm latent actions from images, freeze the
+vision encoder and fine-tune the rest on robot demos; compare with the same ACT trained from scratch.
+One config class covers the three stages through the `stage` field; everything else is ACT's.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from lerobot.configs import NormalizationMode, PreTrainedConfig
+from lerobot.configs.types import FeatureType, PolicyFeature
+from lerobot.policies.act.configuration_act import ACTConfig
+from lerobot.utils.constants import OBS_STATE
+
+STAGES = ("pretrain", "finetune", "scratch")
+
+
+@PreTrainedConfig.register_subclass("claw_act")
+@dataclass
+class ClawActConfig(ACTConfig):
+    """ACT with a training stage.
+
+    Args:
+        stage: `pretrain` (targets are unit-norm latent actions in the dataset's `action` column; the
+            action head's output is projected onto the unit sphere; ACTION normalisation is IDENTITY),
+            `finetune` (load a `pretrain` checkpoint with `--policy.path`, re-initialise the action head
+            and action-input projections for the robot's action size, freeze the ResNet backbone, use
+            MEAN_STD action statistics of the robot dataset and its `observation.state`) or `scratch`
+            (the same architecture trained on robot actions without pretraining).
+        freeze_backbone: Freeze the ResNet backbone (no gradients, not in the optimizer). `None` means the
+            stage default: frozen in `finetune`, trained in `pretrain` and `scratch`.
+        optimizer_lr / optimizer_lr_backbone / optimizer_weight_decay: the paper's pretraining recipe
+            (Adam, lr 1e-4): ACT's AdamW with weight decay 0 is Adam. Batch size 32 and 100 epochs are
+            lerobot-train flags (`--batch_size=32 --steps=...`), see docs/claw_act.md.
+
+    All other fields are ACT's (see `ACTConfig`). `pretrained_backbone_weights` keeps ACT's ImageNet
+    default; set it to `null` to work offline.
+    """
+
+    stage: str = "pretrain"
+    freeze_backbone: bool | None = None
+
+    # Paper: Adam, lr 1e-4 (ACT's defaults are 1e-5 with weight decay 1e-4).
+    optimizer_lr: float = 1e-4
+    optimizer_lr_backbone: float = 1e-4
+    optimizer_weight_decay: float = 0.0
+
+    # Without a repo id every lerobot-train run would fail in validation if this were True.
+    push_to_hub: bool = False
+
+    normalization_mapping: dict[str, NormalizationMode] = field(
+        default_factory=lambda: {
+            "VISUAL": NormalizationMode.MEAN_STD,
+            "STATE": NormalizationMode.MEAN_STD,
+            "ACTION": NormalizationMode.IDENTITY,
+        }
+    )
+
+    def __post_init__(self):
+        super().__post_init__()
+        if self.stage not in STAGES:
+            raise ValueError(f"--policy.stage must be one of {', '.join(STAGES)}; got {self.stage!r}.")
+        # The ACTION mode is owned by the stage. Latent targets must stay on the unit sphere (a
+        # MEAN_STD-normalised latent is not unit-norm, so the projected head could not fit it), while
+        # real robot actions need their scale removed. A finetune config parsed from a pretrain
+        # checkpoint arrives with IDENTITY and is switched here.
+        mapping = dict(self.normalization_mapping)
+        action_mode = mapping.get("ACTION", NormalizationMode.IDENTITY)
+        if self.stage == "pretrain":
+            mapping["ACTION"] = NormalizationMode.IDENTITY
+        elif action_mode == NormalizationMode.IDENTITY:
+            mapping["ACTION"] = NormalizationMode.MEAN_STD
+        self.normalization_mapping = mapping
+
+    @property
+    def backbone_frozen(self) -> bool:
+        """Whether the ResNet backbone is frozen for this stage."""
+        return self.stage == "finetune" if self.freeze_backbone is None else self.freeze_backbone
+
+    @property
+    def project_to_sphere(self) -> bool:
+        """Pretraining predicts latent actions, which live on the unit sphere."""
+        return self.stage == "pretrain"
+
+    def set_dataset_feature_metadata(self, features: dict[str, dict]) -> None:
+        """Called by `make_policy` with the training dataset's features before the policy is built.
+
+        With `--policy.path` LeRobot keeps the checkpoint's `input_features`; the pretrain data (play
+        video) usually has no robot state, the robot demos do. For `finetune` the state input
+        therefore follows the new dataset, so users need no `--policy.input_features=null`.
+        """
+        if self.stage != "finetune" or not self.input_features:
+            return
+        state = features.get(OBS_STATE)
+        inputs = dict(self.input_features)
+        if state is None:
+            inputs.pop(OBS_STATE, None)
+        else:
+            inputs[OBS_STATE] = PolicyFeature(type=FeatureType.STATE, shape=tuple(state["shape"]))
+        self.input_features = inputs

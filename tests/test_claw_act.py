@@ -1,0 +1,380 @@
+"""`claw_act`: registration, pretraining on latents, fine-tuning with a frozen encoder, scratch, loading.
+
+The end-to-end parts run the real `lerobot-train` on tiny generated datasets with tiny ACT dims; one
+pretrain, one finetune and one scratch run are shared by the tests of this module.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+from conftest import run_cli
+from safetensors.torch import load_file
+
+import lerobot_policy_claw  # noqa: F401  (registers the types, as the CLIs do)
+from lerobot.configs.policies import PreTrainedConfig
+from lerobot.configs.types import FeatureType, NormalizationMode, PolicyFeature
+from lerobot.datasets.lerobot_dataset import LeRobotDataset, LeRobotDatasetMetadata
+from lerobot.policies.act.configuration_act import ACTConfig
+from lerobot.policies.act.modeling_act import ACTPolicy
+from lerobot.policies.factory import get_policy_class, make_policy, make_pre_post_processors
+from lerobot_policy_claw.configuration_claw_act import ClawActConfig
+from lerobot_policy_claw.modeling_claw_act import CheckpointMismatchError, ClawActPolicy
+
+CAMERA = "observation.images.front"
+TINY_ACT = [
+    "--policy.dim_model=32",
+    "--policy.dim_feedforward=64",
+    "--policy.n_heads=2",
+    "--policy.n_encoder_layers=1",
+    "--policy.n_decoder_layers=1",
+    "--policy.n_vae_encoder_layers=1",
+    "--policy.chunk_size=4",
+    "--policy.n_action_steps=4",
+    "--policy.pretrained_backbone_weights=null",
+]
+TINY_KW = dict(
+    dim_model=32, dim_feedforward=64, n_heads=2, n_encoder_layers=1, n_decoder_layers=1,
+    n_vae_encoder_layers=1, chunk_size=4, n_action_steps=4, pretrained_backbone_weights=None, device="cpu",
+)
+RUN = ["--policy.device=cpu", "--wandb.enable=false", "--num_workers=0", "--dataset.video_backend=pyav"]
+LOG_LINE = re.compile(r"step:(\d+) .*?\bloss:([0-9.]+).*?l1_loss:([0-9.]+)")
+
+
+def train(dataset: tuple[str, Path], output_dir: Path, *args: str, steps: int, check: bool = True):
+    repo_id, root = dataset
+    return run_cli(
+        [
+            "lerobot-train", f"--dataset.repo_id={repo_id}", f"--dataset.root={root}", *RUN, f"--steps={steps}",
+            "--batch_size=8", "--log_freq=2", f"--save_freq={steps}", f"--output_dir={output_dir}", *args,
+        ],
+        timeout=600,
+        check=check,
+    )
+
+
+def logged_losses(proc) -> list[tuple[int, float, float]]:
+    """(step, loss, l1_loss) of every log line of a lerobot-train run."""
+    text = proc.stdout + proc.stderr
+    return [(int(s), float(loss), float(l1)) for s, loss, l1 in LOG_LINE.findall(text)]
+
+
+def checkpoint(output_dir: Path) -> Path:
+    return output_dir / "checkpoints" / "last" / "pretrained_model"
+
+
+def make_latent_dataset(root: Path, repo_id: str = "local/latent_world", episodes: int = 4, length: int = 24):
+    """Action-free block world whose `action` is a unit-norm 32-d latent of the true motion.
+
+    A stand-in for a claw-relabel output that does not depend on a trained LAM: z_t is a fixed random
+    projection of (velocity, 1), normalised, so it lives on the sphere and varies with the motion.
+    """
+    from claw_dataset_tools.synthetic import render_block_world
+
+    rng = np.random.default_rng(3)
+    projection = rng.normal(size=(3, 32))
+    features = {
+        CAMERA: {"dtype": "video", "shape": (64, 64, 3), "names": ["height", "width", "channels"]},
+        "action": {"dtype": "float32", "shape": (32,), "names": [f"z{i}" for i in range(32)]},
+    }
+    dataset = LeRobotDataset.create(repo_id=repo_id, fps=10, features=features, root=root, use_videos=True)
+    for _ in range(episodes):
+        episode = render_block_world(rng, length, 64)
+        z = np.concatenate([episode.actions, np.ones((length, 1))], axis=1) @ projection
+        z = (z / np.linalg.norm(z, axis=1, keepdims=True)).astype(np.float32)
+        for t in range(length):
+            dataset.add_frame({CAMERA: episode.frames[t], "action": z[t], "task": "play"})
+        dataset.save_episode()
+    dataset.finalize()
+    return repo_id, root
+
+
+def observation(dataset: tuple[str, Path], index: int) -> dict:
+    """One dataset frame as an environment-like observation dict (unbatched, float images in [0, 1])."""
+    repo_id, root = dataset
+    item = LeRobotDataset(repo_id, root=root, video_backend="pyav")[index]
+    obs = {k: v for k, v in item.items() if k.startswith("observation.")}
+    obs["task"] = item["task"]
+    return obs
+
+
+def load_with_processors(path: Path | str):
+    cfg = PreTrainedConfig.from_pretrained(path)
+    policy = get_policy_class(cfg.type).from_pretrained(path)
+    pre, post = make_pre_post_processors(
+        policy.config, pretrained_path=str(path), preprocessor_overrides={"device_processor": {"device": "cpu"}}
+    )
+    return policy, pre, post
+
+
+@pytest.fixture(scope="module")
+def latent_dataset(tmp_path_factory):
+    return make_latent_dataset(tmp_path_factory.mktemp("claw_act") / "latent_world")
+
+
+@pytest.fixture(scope="module")
+def pretrain_run(latent_dataset, tmp_path_factory):
+    out = tmp_path_factory.mktemp("claw_act") / "pretrain"
+    proc = train(latent_dataset, out, "--policy.type=claw_act", *TINY_ACT, steps=20)
+    return checkpoint(out), proc
+
+
+@pytest.fixture(scope="module")
+def finetune_run(pretrain_run, block_world_with_actions, tmp_path_factory):
+    out = tmp_path_factory.mktemp("claw_act") / "finetune"
+    proc = train(
+        block_world_with_actions, out, f"--policy.path={pretrain_run[0]}", "--policy.stage=finetune",
+        "--policy.optimizer_lr=1e-3", steps=20,
+    )
+    return checkpoint(out), proc
+
+
+@pytest.fixture(scope="module")
+def scratch_run(block_world_with_actions, tmp_path_factory):
+    out = tmp_path_factory.mktemp("claw_act") / "scratch"
+    proc = train(block_world_with_actions, out, "--policy.type=claw_act", "--policy.stage=scratch", *TINY_ACT, steps=2)
+    return checkpoint(out), proc
+
+
+def test_registration_and_stage_defaults():
+    assert get_policy_class("claw_act") is ClawActPolicy
+    assert ClawActPolicy.name == "claw_act" and ClawActPolicy.config_class is ClawActConfig
+    assert PreTrainedConfig.get_choice_class("claw_act") is ClawActConfig
+    from lerobot_policy_claw.processor_claw_act import make_claw_act_pre_post_processors  # noqa: F401
+
+    cfg = ClawActConfig()
+    assert cfg.pretrained_backbone_weights == "ResNet18_Weights.IMAGENET1K_V1"  # users keep ImageNet
+    assert cfg.push_to_hub is False and cfg.optimizer_lr == 1e-4 and cfg.optimizer_weight_decay == 0.0
+    assert cfg.normalization_mapping["ACTION"] is NormalizationMode.IDENTITY and not cfg.backbone_frozen
+    finetune = ClawActConfig(stage="finetune")
+    assert finetune.normalization_mapping["ACTION"] is NormalizationMode.MEAN_STD and finetune.backbone_frozen
+    scratch = ClawActConfig(stage="scratch")
+    assert scratch.normalization_mapping["ACTION"] is NormalizationMode.MEAN_STD and not scratch.backbone_frozen
+    assert ClawActConfig(stage="scratch", freeze_backbone=True).backbone_frozen
+    with pytest.raises(ValueError, match="--policy.stage must be one of pretrain, finetune, scratch"):
+        ClawActConfig(stage="pretraining")
+
+
+def tiny_config(stage: str, action_dim: int, with_state: bool, **kw) -> ClawActConfig:
+    inputs = {CAMERA: PolicyFeature(FeatureType.VISUAL, (3, 64, 64))}
+    if with_state:
+        inputs["observation.state"] = PolicyFeature(FeatureType.STATE, (2,))
+    return ClawActConfig(
+        stage=stage, input_features=inputs, output_features={"action": PolicyFeature(FeatureType.ACTION, (action_dim,))},
+        **TINY_KW, **kw,
+    )
+
+
+def test_image_only_batch_works_where_act_fails():
+    torch.manual_seed(0)
+    batch = {
+        CAMERA: torch.rand(2, 3, 64, 64),
+        "action": torch.nn.functional.normalize(torch.randn(2, 4, 32), dim=-1),
+        "action_is_pad": torch.zeros(2, 4, dtype=torch.bool),
+    }
+    act_cfg = ACTConfig(input_features=tiny_config("pretrain", 32, False).input_features,
+                        output_features=tiny_config("pretrain", 32, False).output_features, **TINY_KW)
+    with pytest.raises(KeyError, match="observation.state"):
+        ACTPolicy(act_cfg).forward(batch)  # LeRobot 0.6.1's limitation that claw_act handles
+    policy = ClawActPolicy(tiny_config("pretrain", 32, False))
+    loss, logs = policy.forward(batch)
+    loss.backward()
+    assert torch.isfinite(loss) and "l1_loss" in logs
+    chunk = policy.predict_action_chunk({CAMERA: batch[CAMERA]})
+    assert chunk.shape == (2, 4, 32)
+    torch.testing.assert_close(chunk.norm(dim=-1), torch.ones(2, 4))
+    assert "observation.state" not in batch  # the caller's batch is not modified
+
+
+def test_pretrain_lowers_l1_and_predicts_unit_norm(pretrain_run, latent_dataset):
+    ckpt, proc = pretrain_run
+    losses = logged_losses(proc)
+    assert len(losses) >= 5, proc.stderr[-2000:]
+    first, last = np.mean([l1 for *_, l1 in losses[:2]]), np.mean([l1 for *_, l1 in losses[-2:]])
+    assert last < 0.9 * first, losses
+
+    config = json.loads((ckpt / "config.json").read_text())
+    assert config["type"] == "claw_act" and config["stage"] == "pretrain"
+    assert config["normalization_mapping"]["ACTION"] == "IDENTITY"
+    policy, pre, post = load_with_processors(ckpt)
+    assert "observation.state" not in policy.config.input_features  # image-only data
+    for index in (0, 30, 95):
+        chunk = policy.predict_action_chunk(pre(observation(latent_dataset, index)))
+        assert chunk.shape == (1, 4, 32)
+        torch.testing.assert_close(chunk.norm(dim=-1), torch.ones(1, 4))
+        torch.testing.assert_close(post(chunk).norm(dim=-1), torch.ones(1, 4))  # IDENTITY keeps the sphere
+
+
+def test_pretrain_refuses_real_actions(block_world_with_actions):
+    repo_id, root = block_world_with_actions
+    stats = LeRobotDatasetMetadata(repo_id, root=root).stats
+    with pytest.raises(CheckpointMismatchError, match="unit-norm latent actions"):
+        ClawActPolicy(tiny_config("pretrain", 2, True), dataset_stats=stats)
+
+
+def test_finetune_swaps_heads_freezes_encoder_and_switches_normalisation(pretrain_run, finetune_run):
+    pre_ckpt, _ = pretrain_run
+    ft_ckpt, proc = finetune_run
+    before, after = load_file(pre_ckpt / "model.safetensors"), load_file(ft_ckpt / "model.safetensors")
+
+    # Heads for the robot's 2-d action, state input from the robot dataset (no flag needed).
+    assert before["model.action_head.weight"].shape == (32, 32) and after["model.action_head.weight"].shape == (2, 32)
+    assert after["model.vae_encoder_action_input_proj.weight"].shape == (32, 2)
+    assert after["model.encoder_robot_state_input_proj.weight"].shape == (32, 2)
+    assert "model.encoder_robot_state_input_proj.weight" not in before
+    assert "re-initialised" in proc.stderr + proc.stdout
+
+    # The ResNet backbone is bit-identical; the rest trained.
+    backbone = [k for k in before if k.startswith("model.backbone.")]
+    assert len(backbone) > 50
+    for key in backbone:
+        assert torch.equal(before[key], after[key]), key
+    assert not torch.equal(before["model.encoder.layers.0.linear1.weight"], after["model.encoder.layers.0.linear1.weight"])
+
+    config = json.loads((ft_ckpt / "config.json").read_text())
+    assert config["stage"] == "finetune" and config["normalization_mapping"]["ACTION"] == "MEAN_STD"
+    assert config["output_features"]["action"]["shape"] == [2]
+    assert config["input_features"]["observation.state"]["shape"] == [2]
+    post_stats = load_file(ft_ckpt / "policy_postprocessor_step_0_unnormalizer_processor.safetensors")
+    assert post_stats["action.mean"].shape == (2,)
+    post_cfg = json.loads((ft_ckpt / "policy_postprocessor.json").read_text())
+    assert post_cfg["steps"][0]["config"]["norm_map"]["ACTION"] == "MEAN_STD"
+
+    losses = logged_losses(proc)
+    assert np.mean([loss for _, loss, _ in losses[-2:]]) < 0.8 * np.mean([loss for _, loss, _ in losses[:2]]), losses
+
+
+def test_finetune_backbone_gets_no_gradients_and_is_not_optimised(pretrain_run, block_world_with_actions):
+    repo_id, root = block_world_with_actions
+    meta = LeRobotDatasetMetadata(repo_id, root=root)
+    cfg = PreTrainedConfig.from_pretrained(pretrain_run[0], cli_overrides=["--stage=finetune"])
+    cfg.pretrained_path = pretrain_run[0]
+    policy = make_policy(cfg, ds_meta=meta)
+    policy.train()
+    backbone = dict(policy.model.backbone.named_parameters())
+    assert backbone and not any(p.requires_grad for p in backbone.values())
+    optimised = {id(p) for group in policy.get_optim_params() for p in group["params"]}
+    assert not optimised & {id(p) for p in backbone.values()}
+    assert id(policy.model.action_head.weight) in optimised
+
+    batch = {
+        CAMERA: torch.rand(2, 3, 64, 64), "observation.state": torch.rand(2, 2),
+        "action": torch.randn(2, 4, 2), "action_is_pad": torch.zeros(2, 4, dtype=torch.bool),
+    }
+    loss, _ = policy.forward(batch)
+    loss.backward()
+    assert all(p.grad is None for p in backbone.values())
+    assert policy.model.action_head.weight.grad is not None
+
+
+def test_finetuned_policy_selects_actions(finetune_run, block_world_with_actions):
+    policy, pre, post = load_with_processors(finetune_run[0])
+    policy.reset()
+    actions = [post(policy.select_action(pre(observation(block_world_with_actions, i)))) for i in range(5)]
+    assert all(a.shape == (1, 2) and torch.isfinite(a).all() for a in actions)
+    # MEAN_STD un-normalisation: outputs are on the scale of the robot actions, not the unit sphere.
+    stats = LeRobotDatasetMetadata(*block_world_with_actions).stats["action"]
+    assert np.abs(np.stack([a.numpy()[0] for a in actions]) - stats["mean"]).max() < 10 * stats["std"].max()
+
+
+def test_round_trip_folder_and_offline_hub_cache(finetune_run, tmp_path):
+    ckpt = finetune_run[0]
+    saved = load_file(ckpt / "model.safetensors")
+    policy = ClawActPolicy.from_pretrained(ckpt)
+    for key, value in policy.state_dict().items():
+        assert torch.equal(value, saved[key]), key
+    again = tmp_path / "resaved"
+    policy.save_pretrained(again)
+    reloaded = ClawActPolicy.from_pretrained(again)
+    assert reloaded.config.stage == "finetune" and reloaded.config.input_features == policy.config.input_features
+    for key, value in reloaded.state_dict().items():
+        assert torch.equal(value, saved[key]), key
+
+    # Offline Hub cache: models--org--name/snapshots/<rev>/ + refs/main under a fresh HF_HOME.
+    home = tmp_path / "hf_home"
+    repo = home / "hub" / "models--claw-test--claw_act_tiny"
+    shutil.copytree(ckpt, repo / "snapshots" / "0123456789abcdef")
+    (repo / "refs").mkdir()
+    (repo / "refs" / "main").write_text("0123456789abcdef")
+    script = (
+        "import sys, torch, lerobot_policy_claw\n"
+        "from safetensors.torch import load_file\n"
+        "from lerobot.policies.factory import get_policy_class, make_pre_post_processors\n"
+        "p = get_policy_class('claw_act').from_pretrained('claw-test/claw_act_tiny')\n"
+        "pre, post = make_pre_post_processors(p.config, pretrained_path='claw-test/claw_act_tiny')\n"
+        "saved = load_file(sys.argv[1])\n"
+        "assert all(torch.equal(v, saved[k]) for k, v in p.state_dict().items())\n"
+        "print('OK', p.config.stage, p.config.output_features['action'].shape)\n"
+    )
+    env = {k: v for k, v in os.environ.items() if k not in ("HF_HUB_CACHE", "HUGGINGFACE_HUB_CACHE")}
+    env.update(HF_HOME=str(home), HF_HUB_OFFLINE="1")
+    proc = subprocess.run(
+        [sys.executable, "-c", script, str(ckpt / "model.safetensors")], env=env, capture_output=True, text=True, timeout=300
+    )
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert "OK finetune (2,)" in proc.stdout
+
+
+def save_plain_act(path: Path) -> Path:
+    cfg = ACTConfig(input_features=tiny_config("scratch", 2, False).input_features,
+                    output_features={"action": PolicyFeature(FeatureType.ACTION, (2,))}, **TINY_KW)
+    ACTPolicy(cfg).save_pretrained(path)
+    return path
+
+
+def save_claw_like(path: Path) -> Path:
+    """A `claw`-typed checkpoint folder (config.json of the real ClawConfig, arbitrary weights)."""
+    from lerobot_policy_claw.configuration_claw import ClawConfig
+    from safetensors.torch import save_file
+
+    path.mkdir(parents=True)
+    ClawConfig(device="cpu")._save_pretrained(path)
+    save_file({"lam.head.weight": torch.zeros(32, 8)}, str(path / "model.safetensors"))
+    return path
+
+
+def test_mismatched_checkpoints_fail_clearly(tmp_path, pretrain_run, scratch_run, block_world_with_actions):
+    act_dir = save_plain_act(tmp_path / "plain_act")
+    with pytest.raises(CheckpointMismatchError, match=f"{act_dir}.*plain LeRobot 'act' checkpoint"):
+        ClawActPolicy.from_pretrained(act_dir)
+    claw_dir = save_claw_like(tmp_path / "claw")
+    with pytest.raises(CheckpointMismatchError, match=f"{claw_dir}.*type 'claw'.*claw-relabel"):
+        ClawActPolicy.from_pretrained(claw_dir)
+
+    # Through lerobot-train: a plain ACT checkpoint as the pretrain source of a finetune.
+    proc = train(
+        block_world_with_actions, tmp_path / "bad_ft", "--policy.type=claw_act", "--policy.stage=finetune",
+        f"--policy.pretrained_path={act_dir}", *TINY_ACT, steps=2, check=False,
+    )
+    assert proc.returncode != 0 and "plain LeRobot 'act' checkpoint" in proc.stderr and str(act_dir) in proc.stderr
+
+    # A claw_act checkpoint of the wrong stage: fine-tuning from the scratch baseline.
+    scratch_cfg = tiny_config("finetune", 2, True, pretrained_path=scratch_run[0])
+    with pytest.raises(CheckpointMismatchError, match="starts from a claw_act \\*pretrain\\* checkpoint.*'scratch'"):
+        ClawActPolicy.from_pretrained(scratch_run[0], config=scratch_cfg)
+    # A pretrain checkpoint on robot actions without --policy.stage=finetune.
+    with pytest.raises(CheckpointMismatchError, match="add --policy.stage=finetune"):
+        ClawActPolicy.from_pretrained(pretrain_run[0], config=tiny_config("pretrain", 2, False))
+    # finetune without any checkpoint.
+    with pytest.raises(CheckpointMismatchError, match="--policy.path=<claw_act pretrain run>"):
+        ClawActPolicy(tiny_config("finetune", 2, True))
+
+
+def test_scratch_trains_everything_on_robot_actions(scratch_run):
+    ckpt, proc = scratch_run
+    config = json.loads((ckpt / "config.json").read_text())
+    assert config["stage"] == "scratch" and config["normalization_mapping"]["ACTION"] == "MEAN_STD"
+    learnable = int(re.search(r"num_learnable_params=(\d+)", proc.stderr + proc.stdout).group(1))
+    total = int(re.search(r"num_total_params=(\d+)", proc.stderr + proc.stdout).group(1))
+    assert learnable == total
+    policy = ClawActPolicy.from_pretrained(ckpt)
+    assert policy.model.action_head.weight.shape == (2, 32) and type(policy.model.action_head) is torch.nn.Linear
