@@ -197,7 +197,7 @@ def _add_hand(world: mjcf.Element, wrist_camera: bool) -> None:
                    rgba=COLORS["skin"], friction=(1.5, 0.01, 0.0001), density=300, condim=4)
         world.root.actuator.add("position", name=f"hand_{side}_act", joint=f"hand_{side}_slide", kp=300,
                                 ctrlrange=(0, 0.032), forcerange=(-12, 12))
-    world.root.equality.add("weld", name="hand_weld", body1="hand_mocap", body2="hand", solref=(0.02, 1))
+    world.root.equality.add("weld", name="hand_weld", body1="hand_mocap", body2="hand", solref=(0.01, 1))
     if wrist_camera:
         # The default camera frame looks straight down (-z): at the fingertips.
         hand.add("camera", name="wrist", pos=(0.05, 0, 0.12), fovy=75)

@@ -1,0 +1,230 @@
+"""`claw-sim-record`: scripted demos or task-free play from the simulated tabletop, as a LeRobotDataset.
+
+    claw-sim-record --task=push_duck --episodes=20 --repo_id=local/push_duck --root=data/push_duck
+    claw-sim-record --mode=play --embodiment=hand --episodes=50 --repo_id=local/play_hand --root=data/play_hand
+
+Demo mode writes `observation.images.front`, `observation.state` and `action` with the task's
+instruction as the task text, keeping only successful demos unless `--keep_failed=true`. Play mode
+writes `observation.images.front` only (task text `play <embodiment>`), so arm and hand play share
+their features and can be merged.
+
+Seeds: episode attempts use seeds `--seed`, `--seed`+1, ...; a failed demo's seed is skipped (and
+listed). Every kept episode's seed is in `<root>/meta/claw_sim_record.json`, so it can be replayed.
+
+Resuming: episodes are written in part datasets of `--part_size` episodes under `<root>.parts/`,
+each finalized before the next starts; a rerun of the same command keeps the finished parts, drops
+an unfinished one and goes on from its first seed. When all episodes are in, the parts are
+aggregated into `<root>` with LeRobot's `aggregate_datasets` and deleted.
+"""
+
+# No `from __future__ import annotations`: lerobot.configs.parser reads the real annotation of `_main`.
+
+import json
+import logging
+import shutil
+import sys
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+from lerobot.configs import parser
+from tqdm import tqdm
+
+from claw_sim.tasks import TASKS
+
+CAMERA_KEY = "observation.images.front"
+MARKER = "claw_sim_record.json"
+STATE_NAMES = {
+    "ur5e": ["shoulder_pan", "shoulder_lift", "elbow", "wrist_1", "wrist_2", "wrist_3", "gripper"],
+    "hand": ["x", "y", "z", "gripper"],
+}
+ACTION_NAMES = ["dx", "dy", "dz", "gripper"]
+
+
+@dataclass
+class RecordConfig:
+    task: str = "push_duck"  # push_duck | cover_duck | push_and_cover_duck (play: sets the initial layouts)
+    mode: str = "demo"  # demo | play
+    embodiment: str = "ur5e"  # ur5e | hand
+    episodes: int = 20
+    repo_id: str = "local/claw_sim"
+    root: Path | None = None  # the dataset folder to create (required)
+    seed: int = 0  # first seed
+    image_size: int = 64
+    play_steps: int = 200  # frames per play episode (20 s at 10 Hz)
+    max_steps: int | None = None  # demo step limit; None: the task's (150 / 150 / 300)
+    keep_failed: bool = False  # demo mode: also keep demos that did not reach every stage
+    max_attempts: int | None = None  # demo mode: give up after this many seeds; None: 3 x episodes
+    part_size: int = 10  # episodes per resumable part
+
+    def validate(self) -> None:
+        if self.root is None:
+            raise ValueError("--root is required: the folder the dataset is written to (it must not exist yet)")
+        if self.task not in TASKS:
+            raise ValueError(f"--task={self.task!r}: choose one of {sorted(TASKS)}")
+        if self.mode not in ("demo", "play"):
+            raise ValueError(f"--mode={self.mode!r}: choose demo or play")
+        if self.embodiment not in STATE_NAMES:
+            raise ValueError(f"--embodiment={self.embodiment!r}: choose one of {sorted(STATE_NAMES)}")
+        for name in ("episodes", "image_size", "play_steps", "part_size"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"--{name}={getattr(self, name)} must be at least 1")
+
+
+def dataset_features(cfg: RecordConfig) -> dict:
+    size = (cfg.image_size, cfg.image_size, 3)
+    features = {CAMERA_KEY: {"dtype": "video", "shape": size, "names": ["height", "width", "channels"]}}
+    if cfg.mode == "demo":
+        names = STATE_NAMES[cfg.embodiment]
+        features["observation.state"] = {"dtype": "float32", "shape": (len(names),), "names": names}
+        features["action"] = {"dtype": "float32", "shape": (4,), "names": ACTION_NAMES}
+    return features
+
+
+def task_text(cfg: RecordConfig) -> str:
+    return TASKS[cfg.task].instruction if cfg.mode == "demo" else f"play {cfg.embodiment}"
+
+
+def _parts_dir(root: Path) -> Path:
+    return root.with_name(root.name + ".parts")
+
+
+def _finished_parts(parts: Path) -> list[tuple[Path, dict]]:
+    done = []
+    for part in sorted(parts.glob("part-*")):
+        if part.name.endswith(".tmp"):
+            shutil.rmtree(part)  # an interrupted part: redone from its first seed
+            continue
+        record = part / MARKER
+        if record.exists():
+            done.append((part, json.loads(record.read_text())))
+    return done
+
+
+def _record_episode(env, cfg: RecordConfig, seed: int) -> tuple[dict, list[dict]]:
+    from claw_sim.teleop import run_episode, run_play
+
+    frames: list[dict] = []
+    if cfg.mode == "demo":
+
+        def keep(obs, action):
+            frames.append(
+                {CAMERA_KEY: obs["pixels"]["front"], "observation.state": obs["agent_pos"],
+                 "action": np.asarray(action, np.float32)}
+            )
+
+        result = run_episode(env, seed, max_steps=cfg.max_steps, on_step=keep)
+    else:
+        result = run_play(env, seed, cfg.play_steps, on_step=lambda obs, _: frames.append({CAMERA_KEY: obs["pixels"]["front"]}))
+        result.update(score=0, success=True)
+    return result, frames
+
+
+def record(cfg: RecordConfig) -> dict:
+    """Records (or resumes) the dataset `cfg` describes; returns the summary written to the marker file."""
+    cfg.validate()
+    from lerobot.datasets.aggregate import aggregate_datasets
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    from claw_sim.env import ClawTabletopEnv
+
+    root = Path(cfg.root)
+    parts = _parts_dir(root)
+    if (root / "meta" / MARKER).exists() and not parts.exists():
+        summary = json.loads((root / "meta" / MARKER).read_text())
+        if len(summary["episodes"]) >= cfg.episodes:
+            print(f"{root} is complete ({len(summary['episodes'])} episodes); nothing to do")
+            return summary
+        raise ValueError(f"{root} already holds {len(summary['episodes'])} episodes; record more into a new --root")
+    if root.exists() and not parts.exists():
+        raise FileExistsError(f"--root={root} exists and was not written by claw-sim-record; pick a new folder")
+    if root.exists():
+        shutil.rmtree(root)  # an interrupted aggregation of our own parts: redo it
+    parts.mkdir(parents=True, exist_ok=True)
+
+    finished = _finished_parts(parts)
+    episodes = [ep for _, rec in finished for ep in rec["episodes"]]
+    skipped = [s for _, rec in finished for s in rec["skipped_seeds"]]
+    next_seed = max([rec["next_seed"] for _, rec in finished], default=cfg.seed)
+    max_attempts = cfg.max_attempts or 3 * cfg.episodes
+    text = task_text(cfg)
+
+    env = ClawTabletopEnv(cfg.task, image_size=cfg.image_size, embodiment=cfg.embodiment)
+    bar = tqdm(total=cfg.episodes, initial=len(episodes), desc=f"{cfg.mode} {cfg.task} ({cfg.embodiment})", unit="ep")
+    try:
+        while len(episodes) < cfg.episodes:
+            if next_seed - cfg.seed >= max_attempts:
+                raise RuntimeError(
+                    f"only {len(episodes)} of {cfg.episodes} demos succeeded in {max_attempts} seeds; "
+                    "raise --max_attempts or pass --keep_failed=true"
+                )
+            index = len(finished)
+            tmp = parts / f"part-{index:04d}.tmp"
+            ds = LeRobotDataset.create(
+                cfg.repo_id, fps=10, features=dataset_features(cfg), root=tmp, robot_type=cfg.embodiment, use_videos=True
+            )
+            part_eps, part_skipped = [], []
+            while len(part_eps) < cfg.part_size and len(episodes) + len(part_eps) < cfg.episodes:
+                if next_seed - cfg.seed >= max_attempts:
+                    break
+                result, frames = _record_episode(env, cfg, next_seed)
+                next_seed += 1
+                if not (result["success"] or cfg.keep_failed):
+                    part_skipped.append(result["seed"])
+                    bar.set_postfix(skipped=len(skipped) + len(part_skipped))
+                    continue
+                for frame in frames:
+                    ds.add_frame({**frame, "task": text})
+                ds.save_episode()
+                part_eps.append(result)
+                bar.update(1)
+            if not part_eps:
+                shutil.rmtree(tmp)
+                skipped += part_skipped
+                continue
+            ds.finalize()
+            (tmp / MARKER).write_text(json.dumps({"episodes": part_eps, "skipped_seeds": part_skipped, "next_seed": next_seed}))
+            final = parts / f"part-{index:04d}"
+            tmp.rename(final)
+            finished.append((final, {"episodes": part_eps, "skipped_seeds": part_skipped, "next_seed": next_seed}))
+            episodes += part_eps
+            skipped += part_skipped
+    finally:
+        bar.close()
+        env.close()
+
+    part_roots = [p for p, _ in finished]
+    aggregate_datasets([cfg.repo_id] * len(part_roots), cfg.repo_id, roots=part_roots, aggr_root=root)
+    summary = {
+        "config": {k: (str(v) if isinstance(v, Path) else v) for k, v in asdict(cfg).items()},
+        "task_text": text,
+        "episodes": [{"episode_index": i, **ep} for i, ep in enumerate(episodes)],
+        "skipped_seeds": skipped,
+        "attempts": len(episodes) + len(skipped),
+    }
+    (root / "meta" / MARKER).write_text(json.dumps(summary, indent=1))
+    shutil.rmtree(parts)
+    print(
+        f"wrote {len(episodes)} episodes ({sum(ep['steps'] for ep in episodes)} frames) to {root}; "
+        f"skipped seeds (failed demos): {skipped or 'none'}"
+    )
+    return summary
+
+
+@parser.wrap()
+def _main(cfg: RecordConfig) -> int:
+    try:
+        record(cfg)
+    except (ValueError, FileExistsError, RuntimeError) as err:
+        print(f"claw-sim-record: error: {err}", file=sys.stderr)
+        return 2
+    return 0
+
+
+def main() -> None:
+    logging.basicConfig(level=logging.WARNING)
+    sys.exit(_main())
+
+
+if __name__ == "__main__":
+    main()
