@@ -1,1 +1,283 @@
-# placeholder: being written
+"""Configuration of the `claw` policy type: the CLAW latent action world model inside LeRobot.
+
+Imported by every `lerobot-*` CLI at start-up (through the plugin `__init__`), so this module imports
+no model code: the preset table of `lerobot_claw` is read lazily, when a config is built.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Sequence
+from dataclasses import dataclass, field, fields
+
+from lerobot.configs.policies import PreTrainedConfig
+from lerobot.configs.types import FeatureType, NormalizationMode
+from lerobot.optim.optimizers import AdamWConfig
+from lerobot.optim.schedulers import ConstantWithWarmupSchedulerConfig
+
+# Fields filled from the preset when left at None, so `--policy.preset=small --policy.wm_depth=4`
+# takes the small preset and still honours the explicit override. Keys: ClawConfig field names.
+ARCHITECTURE_FIELDS = (
+    "image_size",
+    "patch_size",
+    "latent_dim",
+    "max_action_tokens",
+    "num_action_tokens",
+    "lam_dim",
+    "lam_depth",
+    "lam_heads",
+    "wm_dim",
+    "wm_depth",
+    "wm_heads",
+    "mlp_ratio",
+)
+TRAINING_FIELDS = ("optimizer_warmup_steps", "adversarial_steps")
+
+# The paper's schedule lengths (supplement Table "Training and model configuration"); the small
+# preset shortens them so a few-minute CPU run gets past the warm-up and sees δ rise.
+TRAINING_PRESETS: dict[str, dict[str, int]] = {
+    "paper": {"optimizer_warmup_steps": 5000, "adversarial_steps": 100_000},
+    "small": {"optimizer_warmup_steps": 50, "adversarial_steps": 2000},
+}
+
+
+def preset_values(name: str) -> dict[str, int | float]:
+    """Every preset-driven field of `ClawConfig` for the preset `name` (`paper` | `small`)."""
+    from lerobot_claw import PRESETS  # lazy: keeps the plugin import free of model code
+
+    if name not in PRESETS or name not in TRAINING_PRESETS:
+        known = sorted(set(PRESETS) & set(TRAINING_PRESETS))
+        raise ValueError(f"--policy.preset={name!r} is not a known preset; choose one of {known}")
+    arch = PRESETS[name]
+    values: dict[str, int | float] = {
+        "image_size": arch["image_size"],
+        "patch_size": arch["patch_size"],
+        "latent_dim": arch["latent_dim"],
+        "max_action_tokens": arch["max_actions"],
+        "num_action_tokens": arch["max_actions"],
+        "lam_dim": arch["lam_dim"],
+        "lam_depth": arch["lam_depth"],
+        "lam_heads": arch["lam_heads"],
+        "wm_dim": arch["wm_dim"],
+        "wm_depth": arch["wm_depth"],
+        "wm_heads": arch["wm_heads"],
+        "mlp_ratio": arch.get("mlp_ratio", 4.0),
+    }
+    values.update(TRAINING_PRESETS[name])
+    return values
+
+
+@PreTrainedConfig.register_subclass("claw")
+@dataclass
+class ClawConfig(PreTrainedConfig):
+    """CLAW: a ViT latent action model trained jointly with a U-ViT diffusion world model.
+
+    The defaults are the paper's configuration (supplement, Table "Training and model
+    configuration"); `--policy.preset=small` selects the CPU-sized preset. Every field marked
+    *preset* defaults to None and is filled from the preset, so explicit values always win.
+    Training needs only a camera: no action column. Batch size is the training loop's flag
+    (`--batch_size=512` in the paper).
+
+    Args:
+        preset: `paper` or `small`; fills every field left at None below.
+        image_key: Camera the model trains on; None picks the first camera of the dataset.
+        image_size: *preset* Side of the square model resolution (paper 64); the processor resizes.
+        patch_size: *preset* Patch side for both the LAM and the world model (paper 4).
+        latent_dim: *preset* Dimension n of the unit-norm latent action (paper 32).
+        max_action_tokens: *preset* Most action tokens the world model takes in one pass (paper 4).
+        num_action_tokens: *preset* c, the transitions per training sample (≤ max_action_tokens).
+        frame_stride: Frames between o_i and o_{i+1} in the dataset (1 = consecutive frames).
+        lam_dim / lam_depth / lam_heads: *preset* LAM ViT width, depth, heads (paper 512 / 8 / 8).
+        wm_dim / wm_depth / wm_heads: *preset* U-ViT width, depth, heads (paper 512 / 12 / 8).
+        mlp_ratio: *preset* Transformer MLP hidden width over model width (4, as in ViT / U-ViT).
+        beta_0 / beta_1: VP-SDE linear β schedule end points (paper 0.1 / 20).
+        num_sampling_steps: Euler steps of the probability-flow ODE sampler (paper 50).
+        adversarial: Adversarial latent regularisation; False is the paper's "No Adv." ablation.
+        adversarial_gamma: γ of the sigmoidal δ schedule (paper 10).
+        adversarial_cap: Upper bound of δ (paper 0.999).
+        adversarial_steps: *preset* n_steps of the δ schedule; set it to `--steps` (paper 100k).
+        optimizer_lr / optimizer_weight_decay / optimizer_betas / optimizer_eps: AdamW (paper
+            3e-4 / 0.03 / (0.99, 0.99); eps is PyTorch's default).
+        optimizer_grad_clip_norm: Global gradient-norm clip (not in the paper; 1.0, see docs/claw.md).
+        optimizer_warmup_steps: *preset* Linear LR warm-up, then constant (paper 5,000 warm-up steps;
+            its "customized" scheduler is unspecified, see docs/claw.md).
+        diagnostics_freq: Every how many steps the sampling-based meters run in `forward` (0 = never).
+        diagnostics_num_samples: Samples of the batch the sampling-based meters use.
+        diagnostics_num_steps: ODE steps of the sampling-based meters during training.
+        diagnostics_seed: Seed of the meters' noise, so successive measurements are comparable.
+    """
+
+    preset: str = "paper"
+
+    # Inputs.
+    image_key: str | None = None
+    image_size: int | None = None
+    patch_size: int | None = None
+    frame_stride: int = 1
+
+    # Architecture (None = from the preset).
+    latent_dim: int | None = None
+    max_action_tokens: int | None = None
+    num_action_tokens: int | None = None
+    lam_dim: int | None = None
+    lam_depth: int | None = None
+    lam_heads: int | None = None
+    wm_dim: int | None = None
+    wm_depth: int | None = None
+    wm_heads: int | None = None
+    mlp_ratio: float | None = None
+
+    # Diffusion.
+    beta_0: float = 0.1
+    beta_1: float = 20.0
+    num_sampling_steps: int = 50
+
+    # Adversarial latent regularisation.
+    adversarial: bool = True
+    adversarial_gamma: float = 10.0
+    adversarial_cap: float = 0.999
+    adversarial_steps: int | None = None
+
+    # Training.
+    optimizer_lr: float = 3e-4
+    optimizer_weight_decay: float = 0.03
+    optimizer_betas: tuple[float, float] = (0.99, 0.99)
+    optimizer_eps: float = 1e-8
+    optimizer_grad_clip_norm: float = 1.0
+    optimizer_warmup_steps: int | None = None
+
+    # Meters.
+    diagnostics_freq: int = 500
+    diagnostics_num_samples: int = 4
+    diagnostics_num_steps: int = 10
+    diagnostics_seed: int = 0
+
+    # A world model has no actions to normalise; images stay in [0, 1] (the model maps them to
+    # [-1, 1] itself), because ImageNet mean/std would break pixel-space diffusion targets.
+    normalization_mapping: dict[str, NormalizationMode] = field(
+        default_factory=lambda: {
+            "VISUAL": NormalizationMode.IDENTITY,
+            "STATE": NormalizationMode.MEAN_STD,
+            "ACTION": NormalizationMode.MEAN_STD,
+        }
+    )
+    push_to_hub: bool = False
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        for name, value in preset_values(self.preset).items():
+            if getattr(self, name) is None:
+                setattr(self, name, value)
+        self._check_values()
+
+    def _check_values(self) -> None:
+        """Fails at parse time, before any dataset is opened, on inconsistent numbers."""
+        if self.image_size % self.patch_size != 0:
+            raise ValueError(
+                f"--policy.image_size={self.image_size} is not divisible by --policy.patch_size={self.patch_size}; "
+                f"pick an image size that is a multiple of the patch (e.g. {self.image_size // self.patch_size * self.patch_size or self.patch_size})"
+            )
+        if not 1 <= self.num_action_tokens <= self.max_action_tokens:
+            raise ValueError(
+                f"--policy.num_action_tokens={self.num_action_tokens} must be between 1 and the world model's "
+                f"maximum --policy.max_action_tokens={self.max_action_tokens} (the paper uses 4); "
+                "lower num_action_tokens or raise max_action_tokens"
+            )
+        if self.frame_stride < 1:
+            raise ValueError(f"--policy.frame_stride={self.frame_stride} must be >= 1 (1 = consecutive frames)")
+        if self.wm_depth < 2 or self.wm_depth % 2:
+            raise ValueError(f"--policy.wm_depth={self.wm_depth} must be even and >= 2 (U-ViT in/out halves)")
+        for dim_name, heads_name in (("lam_dim", "lam_heads"), ("wm_dim", "wm_heads")):
+            dim, heads = getattr(self, dim_name), getattr(self, heads_name)
+            if dim % heads:
+                raise ValueError(f"--policy.{dim_name}={dim} is not divisible by --policy.{heads_name}={heads}")
+        if self.adversarial_steps < 1 or self.num_sampling_steps < 1:
+            raise ValueError("--policy.adversarial_steps and --policy.num_sampling_steps must be >= 1")
+
+    # LeRobot hooks.
+
+    @property
+    def clip_span(self) -> int:
+        """Frames between o_i and o_{i+c}: c · frame_stride."""
+        return self.num_action_tokens * self.frame_stride
+
+    @property
+    def observation_delta_indices(self) -> list[int]:
+        # o_i, o_{i+s}, ..., o_{i+c·s}: the conditioning frame and the c targets.
+        return list(range(0, self.clip_span + 1, self.frame_stride))
+
+    @property
+    def action_delta_indices(self) -> None:
+        return None
+
+    @property
+    def reward_delta_indices(self) -> None:
+        return None
+
+    @property
+    def drop_n_last_frames(self) -> int:
+        # Read by LeRobot's EpisodeAwareSampler: no sample starts where its clip would cross the end.
+        return self.clip_span
+
+    def get_optimizer_preset(self) -> AdamWConfig:
+        return AdamWConfig(
+            lr=self.optimizer_lr,
+            betas=tuple(self.optimizer_betas),
+            eps=self.optimizer_eps,
+            weight_decay=self.optimizer_weight_decay,
+            grad_clip_norm=self.optimizer_grad_clip_norm,
+        )
+
+    def get_scheduler_preset(self) -> ConstantWithWarmupSchedulerConfig:
+        return ConstantWithWarmupSchedulerConfig(num_warmup_steps=self.optimizer_warmup_steps)
+
+    def validate_features(self) -> None:
+        """Needs one camera; resolves `image_key` to it so the checkpoint records which one."""
+        cameras = list(self.image_features)
+        if not cameras:
+            found = sorted(self.input_features or {})
+            raise ValueError(
+                "The claw policy needs at least one camera (an image or video feature such as "
+                f"observation.images.front) but the dataset has none; its features are {found}. "
+                "Train on a dataset with a camera, e.g. one written by claw-convert-videos."
+            )
+        if self.image_key is None:
+            self.image_key = cameras[0]
+            if len(cameras) > 1:
+                logging.info("claw: training on camera %s (of %s); set --policy.image_key to choose", self.image_key, cameras)
+        elif self.image_key not in cameras:
+            raise ValueError(
+                f"--policy.image_key={self.image_key} is not a camera of the dataset; cameras: {cameras}. "
+                "Pass one of them (or leave image_key unset to take the first)."
+            )
+
+    def validate_episode_lengths(self, lengths: Sequence[int], source: str = "the dataset") -> None:
+        """Fails before training when no episode is long enough for one clip o_i..o_{i+c·s}.
+
+        Episodes shorter than the clip are skipped by LeRobot's sampler (with a warning here); if
+        that leaves nothing to train on, the message names the longest episode and the fix.
+        """
+        lengths = [int(n) for n in lengths]
+        need = self.clip_span + 1
+        short = [i for i, n in enumerate(lengths) if n < need]
+        if not lengths or len(short) == len(lengths):
+            longest = max(lengths, default=0)
+            max_stride = (longest - 1) // self.num_action_tokens
+            raise ValueError(
+                f"Every episode of {source} is shorter than one claw clip: num_action_tokens={self.num_action_tokens} x "
+                f"frame_stride={self.frame_stride} needs {need} frames per episode, but the longest episode has "
+                f"{longest} frames. Lower --policy.frame_stride to at most {max_stride}"
+                + (f" or --policy.num_action_tokens to at most {max(1, (longest - 1) // self.frame_stride)}" if longest > 1 else "")
+                + ", or use longer episodes."
+            )
+        if short:
+            logging.warning(
+                "claw: %d of %d episodes are shorter than %d frames (num_action_tokens x frame_stride + 1) and are "
+                "never sampled: %s", len(short), len(lengths), need, short[:20]
+            )
+
+
+def preset_field_names() -> tuple[str, ...]:
+    """Names of the fields that the preset fills (for docs and tests)."""
+    names = {f.name for f in fields(ClawConfig)}
+    return tuple(n for n in (*ARCHITECTURE_FIELDS, *TRAINING_FIELDS) if n in names)
