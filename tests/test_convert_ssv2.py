@@ -1,0 +1,216 @@
+"""claw-convert-ssv2 end to end on generated clips in the real SSv2 layout, bad inputs included."""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+from conftest import run_cli
+from ssv2_fixtures import clip_frames, expected_class, expected_length, expected_task, make_ssv2, read_episodes, write_video
+
+GOOD = [1, 2, 3, 4]
+NON_ASCII_ID, NON_ASCII_LABEL = 9, "Putting café on a 桌子 — gently"
+CONVERTED = ["1", "2", "3", "4", "9"]
+EXPECTED_SKIPS = {
+    "5": "empty_file",
+    "6": "truncated",
+    "7": "undecodable",
+    "8": "missing_video",
+    "10": "bad_entry",
+    "30": "missing_label",
+    "../evil": "unsafe_id",
+    "a/b": "unsafe_id",
+}
+
+
+def make_bad_ssv2(root: Path) -> tuple[Path, Path]:
+    """GOOD clips plus one of every bad input the converter must report."""
+    videos, labels = make_ssv2(root, train_ids=GOOD + [NON_ASCII_ID], validation_ids=[20])
+    train_path = labels / "something-something-v2-train.json"
+    entries = json.loads(train_path.read_text())
+    entries = [e if e["id"] != str(NON_ASCII_ID) else {**e, "label": NON_ASCII_LABEL} for e in entries]
+    for clip_id in (5, 6, 7, 8, 10):
+        template = "Putting [something] on a surface"
+        entries.append({"id": str(clip_id), "label": f"clip {clip_id}", "template": template, "placeholders": ["x"]})
+    entries[-1]["label"] = ""  # id 10: a label entry with no text
+    entries += [
+        {"id": "../evil", "label": "escape", "template": "x", "placeholders": []},
+        {"id": "a/b", "label": "nested", "template": "x", "placeholders": []},
+        "not an object",
+        {"label": "an entry without an id"},
+        dict(entries[1]),  # id 2 listed twice
+    ]
+    train_path.write_text(json.dumps(entries, ensure_ascii=False))
+    (videos / "5.webm").write_bytes(b"")
+    good = write_video(root / "tmp" / "6.webm", clip_frames(6, 30)).read_bytes()
+    (videos / "6.webm").write_bytes(good[: len(good) // 2])
+    (videos / "7.webm").write_bytes(os.urandom(4000))
+    write_video(videos / "10.webm", clip_frames(10, 8))
+    write_video(videos / "30.webm", clip_frames(30, 8))  # in no label file
+    return videos, labels
+
+
+def convert(videos, labels, root, *extra, env=None, check=True):
+    args = [f"--videos_dir={videos}", f"--labels_dir={labels}", "--repo_id=local/ssv2", f"--root={root}"]
+    return run_cli(["claw-convert-ssv2", *args, "--clips_per_part=2", *extra], env=env, check=check, timeout=300)
+
+
+@pytest.fixture(scope="module")
+def ssv2_input(tmp_path_factory):
+    return make_bad_ssv2(tmp_path_factory.mktemp("ssv2_input"))
+
+
+@pytest.fixture(scope="module")
+def clean_run(ssv2_input, tmp_path_factory):
+    root = tmp_path_factory.mktemp("ssv2_clean") / "ds"
+    proc = convert(*ssv2_input, root)
+    return root, proc
+
+
+@pytest.fixture(scope="module")
+def clean_episodes(clean_run):
+    return read_episodes(clean_run[0], "local/ssv2")
+
+
+def test_clean_run_has_one_episode_per_good_clip_with_label_class_and_frames(ssv2_input, clean_run, clean_episodes):
+    root, proc = clean_run
+    assert [ep["key"] for ep in clean_episodes] == CONVERTED
+    for ep in clean_episodes:
+        clip_id = int(ep["key"])
+        assert ep["task"] == (NON_ASCII_LABEL if clip_id == NON_ASCII_ID else expected_task(clip_id))
+        assert len(ep["frames"]) == expected_length(clip_id)
+        assert {int(it["ssv2.class_index"]) for it in ep["items"]} == {expected_class(clip_id)}
+        assert {it["ssv2.split"] for it in ep["items"]} == {"train"}
+        assert [int(it["frame_index"]) for it in ep["items"]] == list(range(len(ep["frames"])))
+        # Frames are the source clip's (two lossy codecs in a row: VP9 in, AV1 out).
+        source = np.stack([f.transpose(2, 0, 1) for f in clip_frames(clip_id, expected_length(clip_id))])
+        assert ep["frames"].shape == source.shape == (len(source), 3, 48, 64)
+        assert np.abs(ep["frames"].astype(int) - source).mean() < 6
+    info = json.loads((root / "meta" / "info.json").read_text())
+    assert info["fps"] == 12 and "action" not in info["features"]
+    assert not Path(f"{root}.parts").exists()  # work folder removed after the merge
+
+
+def test_report_lists_every_skip_with_its_reason(clean_run):
+    root, proc = clean_run
+    report = json.loads((root / "meta" / "claw_conversion_report.json").read_text())
+    assert report["status"] == "complete"
+    assert report["counts"]["converted"] == len(CONVERTED)
+    skips = {s["key"]: s["reason"] for s in report["skipped"]}
+    for key, reason in EXPECTED_SKIPS.items():
+        assert skips.get(key) == reason, (key, report["skipped"])
+    assert report["skipped_by_reason"]["bad_entry"] == 3  # id 10, the string entry, the entry without id
+    assert report["skipped_by_reason"]["duplicate_id"] == 1
+    assert report["counts"]["skipped"] == len(report["skipped"]) == 11
+    assert report["extra"]["other_split_videos"] == 1  # the validation clip is not a skip
+    assert [e["key"] for e in report["episodes"]] == CONVERTED
+    truncated = next(s for s in report["skipped"] if s["key"] == "6")
+    assert "6.webm" in truncated["detail"] and "truncated" in truncated["detail"]
+    assert "skipped 1 x truncated" in proc.stdout
+
+
+def test_rerun_of_a_finished_conversion_is_a_no_op_and_other_settings_are_refused(ssv2_input, clean_run):
+    root, _ = clean_run
+    before = (root / "meta" / "claw_conversion_report.json").read_bytes()
+    proc = convert(*ssv2_input, root)
+    assert "already complete" in proc.stdout
+    assert (root / "meta" / "claw_conversion_report.json").read_bytes() == before
+    proc = convert(*ssv2_input, root, "--resize=32", check=False)
+    assert proc.returncode == 2 and "other settings" in proc.stderr and "size" in proc.stderr
+
+
+def test_kill_at_any_stage_then_resume_gives_the_clean_result(ssv2_input, clean_episodes, tmp_path):
+    root = tmp_path / "ds"
+    # 1) SIGKILL in the middle of part 1 (episode 3 saved, part not finalized).
+    proc = convert(*ssv2_input, root, env={"CLAW_CONVERT_DEBUG_KILL": "after_episodes=3"}, check=False)
+    assert proc.returncode == -9
+    parts = tmp_path / "ds.parts" / "parts"
+    assert (parts / "part-000001").exists() and not root.exists()
+    journal = (tmp_path / "ds.parts" / "journal.jsonl").read_text().splitlines()
+    assert [json.loads(line).get("part") for line in journal] == [None, 0]
+    # 2) SIGKILL after a part is finalized on disk but before it is journaled.
+    proc = convert(*ssv2_input, root, env={"CLAW_CONVERT_DEBUG_KILL": "before_journal=1"}, check=False)
+    assert proc.returncode == -9 and "resuming: 1 of" in proc.stdout
+    # 3) SIGKILL after the merge wrote the dataset, before the report marks it complete.
+    proc = convert(*ssv2_input, root, env={"CLAW_CONVERT_DEBUG_KILL": "before_report"}, check=False)
+    assert proc.returncode == -9 and root.exists()
+    assert not (root / "meta" / "claw_conversion_report.json").exists()
+    # 4) A plain rerun finishes.
+    convert(*ssv2_input, root)
+    resumed = read_episodes(root, "local/ssv2")
+    assert [ep["key"] for ep in resumed] == [ep["key"] for ep in clean_episodes]
+    for a, b in zip(resumed, clean_episodes, strict=True):
+        assert a["task"] == b["task"]
+        np.testing.assert_array_equal(a["frames"], b["frames"])  # same input, same encoder: bit-identical
+    report = json.loads((root / "meta" / "claw_conversion_report.json").read_text())
+    assert report["counts"]["skipped"] == 11 and len({s["key"] + s["reason"] for s in report["skipped"]}) == 11
+
+
+def test_shards_then_merge_equal_the_single_machine_run(ssv2_input, clean_episodes, tmp_path):
+    convert(*ssv2_input, tmp_path / "shard_0", "--shard_index=0", "--num_shards=2", "--num_workers=2")
+    convert(*ssv2_input, tmp_path / "shard_1", "--shard_index=1", "--num_shards=2")
+    shard_reports = [json.loads((tmp_path / f"shard_{i}" / "meta" / "claw_conversion_report.json").read_text()) for i in (0, 1)]
+    assert all(r["counts"]["converted"] > 0 for r in shard_reports)
+    merged = tmp_path / "merged"
+    merge_flags = [f"--merge_from={tmp_path}/shard_*", "--repo_id=local/ssv2", f"--root={merged}"]
+    # A missing shard is refused before anything is written.
+    proc = run_cli(["claw-convert-ssv2", f"--merge_from={tmp_path}/shard_1", "--repo_id=local/ssv2", f"--root={merged}"], check=False)
+    assert proc.returncode == 2 and "missing [0]" in proc.stderr and not merged.exists()
+    run_cli(["claw-convert-ssv2", *merge_flags], timeout=300)
+    episodes = read_episodes(merged, "local/ssv2")
+    assert [ep["key"] for ep in episodes] == [ep["key"] for ep in clean_episodes]
+    for a, b in zip(episodes, clean_episodes, strict=True):
+        np.testing.assert_array_equal(a["frames"], b["frames"])
+    report = json.loads((merged / "meta" / "claw_conversion_report.json").read_text())
+    assert report["counts"]["converted"] == len(CONVERTED) and report["counts"]["skipped"] == 11
+    assert [e["episode_index"] for e in report["episodes"]] == list(range(len(CONVERTED)))
+
+
+def test_unknown_json_shape_is_a_clear_error_naming_the_file(tmp_path):
+    videos, labels = make_ssv2(tmp_path, train_ids=[1])
+    (labels / "something-something-v2-train.json").write_text(json.dumps({"videos": [{"id": "1"}]}))
+    proc = convert(videos, labels, tmp_path / "out", check=False)
+    assert proc.returncode == 2
+    assert "something-something-v2-train.json: unknown JSON shape" in proc.stderr
+    (labels / "something-something-v2-train.json").write_text("[{")
+    proc = convert(videos, labels, tmp_path / "out", check=False)
+    assert proc.returncode == 2 and "not valid JSON" in proc.stderr
+    (labels / "something-something-v2-train.json").write_text("[]")
+    (labels / "labels.json").write_text("[1, 2]")
+    proc = convert(videos, labels, tmp_path / "out", check=False)
+    assert proc.returncode == 2 and "labels.json: unknown JSON shape" in proc.stderr
+    assert not (tmp_path / "out").exists()
+
+
+def test_nothing_usable_exits_nonzero_and_writes_no_dataset(tmp_path):
+    videos, labels = make_ssv2(tmp_path, train_ids=[1, 2])
+    for clip in videos.iterdir():
+        clip.write_bytes(b"")
+    (videos / "1.webm").write_bytes(os.urandom(100))  # the size probe must survive unreadable files too
+    proc = run_cli(["claw-convert-ssv2", f"--videos_dir={videos}", f"--labels_dir={labels}", "--repo_id=local/x",
+                    f"--root={tmp_path / 'out'}", "--resize=32", "--fps=12"], check=False)  # fmt: skip
+    assert proc.returncode == 1
+    assert not (tmp_path / "out").exists()
+    report = json.loads((tmp_path / "out.parts" / "claw_conversion_report.json").read_text())
+    assert report["status"] == "empty" and report["skipped_by_reason"] == {"empty_file": 1, "undecodable": 1}
+
+
+def test_test_split_resize_crop_and_bracketed_class_keys(tmp_path):
+    videos, labels = make_ssv2(tmp_path, train_ids=[1], test_ids=[3, 4], bracketed_class_keys=True, width=96)
+    root = tmp_path / "test_split"
+    run_cli(["claw-convert-ssv2", f"--videos_dir={videos}", f"--labels_dir={labels}", "--repo_id=local/t",
+             f"--root={root}", "--split=test", "--resize=32", "--crop=center", "--camera_key=observation.images.cam"])  # fmt: skip
+    info = json.loads((root / "meta" / "info.json").read_text())
+    assert info["features"]["observation.images.cam"]["shape"] == [32, 32, 3]
+    episodes = read_episodes(root, "local/t", camera_key="observation.images.cam")
+    assert [e["task"] for e in episodes] == ["unlabeled", "unlabeled"]
+    assert {int(it["ssv2.class_index"]) for e in episodes for it in e["items"]} == {-1}
+    # Bracketed labels.json keys resolve too (the real download drops the brackets, both work).
+    from claw_dataset_tools.ssv2_labels import build_ssv2_items
+
+    items, extra = build_ssv2_items(videos, labels, "train")
+    assert [it.columns["ssv2.class_index"] for it in items if it.skip_reason is None] == [expected_class(1)]
+    assert extra["unknown_templates"] == {}
