@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import logging
 from collections.abc import Sequence
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 
 from lerobot.configs.policies import PreTrainedConfig
 from lerobot.configs.types import FeatureType, NormalizationMode
@@ -33,6 +33,14 @@ ARCHITECTURE_FIELDS = (
 )
 TRAINING_FIELDS = ("optimizer_warmup_steps", "adversarial_steps")
 
+
+class ClawConfigError(Exception):
+    """An inconsistent `claw` config value, raised while the config is built.
+
+    Deliberately not a ValueError: draccus turns a ValueError from `__post_init__` into
+    "Couldn't instantiate class ClawConfig" and drops the message that names the flag and the fix.
+    """
+
 # The paper's schedule lengths (supplement Table "Training and model configuration"); the small
 # preset shortens them so a few-minute CPU run gets past the warm-up and sees δ rise.
 TRAINING_PRESETS: dict[str, dict[str, int]] = {
@@ -47,7 +55,7 @@ def preset_values(name: str) -> dict[str, int | float]:
 
     if name not in PRESETS or name not in TRAINING_PRESETS:
         known = sorted(set(PRESETS) & set(TRAINING_PRESETS))
-        raise ValueError(f"--policy.preset={name!r} is not a known preset; choose one of {known}")
+        raise ClawConfigError(f"--policy.preset={name!r} is not a known preset; choose one of {known}")
     arch = PRESETS[name]
     values: dict[str, int | float] = {
         "image_size": arch["image_size"],
@@ -173,26 +181,26 @@ class ClawConfig(PreTrainedConfig):
     def _check_values(self) -> None:
         """Fails at parse time, before any dataset is opened, on inconsistent numbers."""
         if self.image_size % self.patch_size != 0:
-            raise ValueError(
+            raise ClawConfigError(
                 f"--policy.image_size={self.image_size} is not divisible by --policy.patch_size={self.patch_size}; "
                 f"pick an image size that is a multiple of the patch (e.g. {self.image_size // self.patch_size * self.patch_size or self.patch_size})"
             )
         if not 1 <= self.num_action_tokens <= self.max_action_tokens:
-            raise ValueError(
+            raise ClawConfigError(
                 f"--policy.num_action_tokens={self.num_action_tokens} must be between 1 and the world model's "
                 f"maximum --policy.max_action_tokens={self.max_action_tokens} (the paper uses 4); "
                 "lower num_action_tokens or raise max_action_tokens"
             )
         if self.frame_stride < 1:
-            raise ValueError(f"--policy.frame_stride={self.frame_stride} must be >= 1 (1 = consecutive frames)")
+            raise ClawConfigError(f"--policy.frame_stride={self.frame_stride} must be >= 1 (1 = consecutive frames)")
         if self.wm_depth < 2 or self.wm_depth % 2:
-            raise ValueError(f"--policy.wm_depth={self.wm_depth} must be even and >= 2 (U-ViT in/out halves)")
+            raise ClawConfigError(f"--policy.wm_depth={self.wm_depth} must be even and >= 2 (U-ViT in/out halves)")
         for dim_name, heads_name in (("lam_dim", "lam_heads"), ("wm_dim", "wm_heads")):
             dim, heads = getattr(self, dim_name), getattr(self, heads_name)
             if dim % heads:
-                raise ValueError(f"--policy.{dim_name}={dim} is not divisible by --policy.{heads_name}={heads}")
+                raise ClawConfigError(f"--policy.{dim_name}={dim} is not divisible by --policy.{heads_name}={heads}")
         if self.adversarial_steps < 1 or self.num_sampling_steps < 1:
-            raise ValueError("--policy.adversarial_steps and --policy.num_sampling_steps must be >= 1")
+            raise ClawConfigError("--policy.adversarial_steps and --policy.num_sampling_steps must be >= 1")
 
     # LeRobot hooks.
 
@@ -262,13 +270,16 @@ class ClawConfig(PreTrainedConfig):
         short = [i for i, n in enumerate(lengths) if n < need]
         if not lengths or len(short) == len(lengths):
             longest = max(lengths, default=0)
-            max_stride = (longest - 1) // self.num_action_tokens
+            fixes = []
+            if (longest - 1) // self.num_action_tokens >= 1:
+                fixes.append(f"lower --policy.frame_stride to at most {(longest - 1) // self.num_action_tokens}")
+            if (longest - 1) // self.frame_stride >= 1:
+                fixes.append(f"lower --policy.num_action_tokens to at most {(longest - 1) // self.frame_stride}")
+            fixes.append("use longer episodes")
             raise ValueError(
                 f"Every episode of {source} is shorter than one claw clip: num_action_tokens={self.num_action_tokens} x "
                 f"frame_stride={self.frame_stride} needs {need} frames per episode, but the longest episode has "
-                f"{longest} frames. Lower --policy.frame_stride to at most {max_stride}"
-                + (f" or --policy.num_action_tokens to at most {max(1, (longest - 1) // self.frame_stride)}" if longest > 1 else "")
-                + ", or use longer episodes."
+                f"{longest} frames. Fix: {', or '.join(fixes)}."
             )
         if short:
             logging.warning(
@@ -276,8 +287,3 @@ class ClawConfig(PreTrainedConfig):
                 "never sampled: %s", len(short), len(lengths), need, short[:20]
             )
 
-
-def preset_field_names() -> tuple[str, ...]:
-    """Names of the fields that the preset fills (for docs and tests)."""
-    names = {f.name for f in fields(ClawConfig)}
-    return tuple(n for n in (*ARCHITECTURE_FIELDS, *TRAINING_FIELDS) if n in names)
