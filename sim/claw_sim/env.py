@@ -50,6 +50,7 @@ class ClawTabletopEnv(gym.Env):
         render_mode: str | None = "rgb_array",
         control_hz: int = 10,
         physics_dt: float = 0.002,
+        fast_visuals: bool = True,
     ):
         self.spec_task = get_task(task)
         self.task = self.spec_task.instruction
@@ -63,7 +64,7 @@ class ClawTabletopEnv(gym.Env):
         self.metadata = {**self.metadata, "render_fps": control_hz}
         self._n_substeps = int(round(self.control_dt / physics_dt))
 
-        self.model = compile_scene(build_scene(embodiment, self.image_size, wrist_camera))
+        self.model = compile_scene(build_scene(embodiment, self.image_size, wrist_camera, fast_visuals))
         self.model.opt.timestep = physics_dt
         self.data = mujoco.MjData(self.model)
         self._cache_ids()
@@ -71,13 +72,16 @@ class ClawTabletopEnv(gym.Env):
         self._renderer: mujoco.Renderer | None = None
         self._frame: np.ndarray | None = None
 
-        state_dim = 7 if embodiment == "ur5e" else 4
+        if embodiment == "ur5e":  # joint angles (rad), closure
+            state_low, state_high = np.r_[[-2 * np.pi] * 6, 0.0], np.r_[[2 * np.pi] * 6, 1.0]
+        else:  # pinch xyz (m), closure
+            state_low, state_high = np.array([-1.0, -1.0, -1.0, 0.0]), np.array([2.0, 1.0, 1.0, 1.0])
         size = (self.image_size, self.image_size, 3)
         cams = {"front": spaces.Box(0, 255, size, np.uint8)}
         if wrist_camera:
             cams["wrist"] = spaces.Box(0, 255, size, np.uint8)
         self.observation_space = spaces.Dict(
-            {"pixels": spaces.Dict(cams), "agent_pos": spaces.Box(-np.inf, np.inf, (state_dim,), np.float32)}
+            {"pixels": spaces.Dict(cams), "agent_pos": spaces.Box(state_low.astype(np.float32), state_high.astype(np.float32), dtype=np.float32)}
         )
         self.action_space = spaces.Box(-1.0, 1.0, (4,), np.float32)
 

@@ -156,15 +156,16 @@ def _simplify_gripper_visuals(gripper: mjcf.RootElement) -> None:
             material.rgba = COLORS["gripper"]
 
 
-def _add_ur5e(world_root: mjcf.RootElement, wrist_camera: bool) -> None:
+def _add_ur5e(world_root: mjcf.RootElement, wrist_camera: bool, fast: bool = True) -> None:
     ur5e = mjcf.from_path(UR5E_XML.as_posix(), escape_separators=True)
     ur5e.model = "ur5e"
     for light in ur5e.find_all("light"):
         light.remove()
     gripper = mjcf.from_path(GRIPPER_XML.as_posix(), escape_separators=True)
     gripper.model = "robotiq"
-    _simplify_ur5e_visuals(ur5e)
-    _simplify_gripper_visuals(gripper)
+    if fast:
+        _simplify_ur5e_visuals(ur5e)
+        _simplify_gripper_visuals(gripper)
     if wrist_camera:
         # Looks along the gripper's +z (down, towards the fingers), mounted on the housing.
         gripper.find("body", "base").add("camera", name="wrist", pos=(0.06, 0, 0.03), xyaxes=(0, 1, 0, 1, 0, 0), fovy=75)
@@ -183,28 +184,37 @@ def _add_hand(world: mjcf.Element, wrist_camera: bool) -> None:
     hand = world.add("body", name="hand", pos=(0.4, 0.0, 0.2), gravcomp=1)
     hand.add("freejoint", name="hand_joint")
     hand.add("site", name="hand_pinch", pos=(0, 0, 0), size=(0.004,), rgba=(1, 0, 0, 0), group=5)
-    hand.add("geom", name="hand_palm", type="box", size=(0.028, 0.045, 0.012), pos=(0, 0, 0.062),
+    hand.add("geom", name="hand_palm", type="box", size=(0.028, 0.045, 0.012), pos=(0, 0, 0.09),
              rgba=COLORS["skin"], density=300)
-    hand.add("geom", name="hand_knuckles", type="capsule", fromto=(0.02, -0.04, 0.05, 0.02, 0.04, 0.05), size=(0.01,),
+    hand.add("geom", name="hand_knuckles", type="capsule", fromto=(0.02, -0.04, 0.08, 0.02, 0.04, 0.08), size=(0.01,),
              rgba=COLORS["skin"], density=300)
-    hand.add("geom", name="hand_forearm", type="capsule", fromto=(-0.01, 0, 0.08, -0.12, 0, 0.2), size=(0.024,),
+    hand.add("geom", name="hand_forearm", type="capsule", fromto=(-0.01, 0, 0.105, -0.12, 0, 0.22), size=(0.024,),
              rgba=COLORS["sleeve"], density=100, contype=0, conaffinity=0)
     for side, sign in (("left", 1.0), ("right", -1.0)):
         finger = hand.add("body", name=f"hand_{side}_finger", pos=(0, sign * 0.042, 0), gravcomp=1)
         finger.add("joint", name=f"hand_{side}_slide", type="slide", axis=(0, -sign, 0), range=(0, 0.032),
                    damping=2.0, armature=0.01)
-        finger.add("geom", name=f"hand_{side}_tip", type="capsule", fromto=(0, 0, 0.0, 0, 0, 0.05), size=(0.009,),
-                   rgba=COLORS["skin"], friction=(1.5, 0.01, 0.0001), density=300, condim=4)
-        world.root.actuator.add("position", name=f"hand_{side}_act", joint=f"hand_{side}_slide", kp=300,
-                                ctrlrange=(0, 0.032), forcerange=(-12, 12))
+        # Flat finger pads: a patch contact resists the torque of the swinging cup, a round tip does not.
+        finger.add("geom", name=f"hand_{side}_tip", type="box", size=(0.011, 0.007, 0.04), pos=(0, 0, 0.036),
+                   rgba=COLORS["skin"], friction=(1.5, 0.02, 0.0001), density=300, condim=4)
+        world.root.actuator.add("position", name=f"hand_{side}_act", joint=f"hand_{side}_slide", kp=600,
+                                ctrlrange=(0, 0.032), forcerange=(-8, 8))
+    # Symmetric fingers (like the 2F-85's linkage), or the stronger one pushes the knob out sideways.
+    world.root.equality.add("joint", name="hand_fingers", joint1="hand_left_slide", joint2="hand_right_slide")
     world.root.equality.add("weld", name="hand_weld", body1="hand_mocap", body2="hand", solref=(0.01, 1))
     if wrist_camera:
         # The default camera frame looks straight down (-z): at the fingertips.
-        hand.add("camera", name="wrist", pos=(0.05, 0, 0.12), fovy=75)
+        hand.add("camera", name="wrist", pos=(0.05, 0, 0.15), fovy=75)
 
 
-def build_scene(embodiment: str = "ur5e", image_size: int = 64, wrist_camera: bool = False) -> mjcf.RootElement:
-    """The whole MJCF model; `image_size` sets the offscreen buffer (no larger than needed, for speed)."""
+def build_scene(
+    embodiment: str = "ur5e", image_size: int = 64, wrist_camera: bool = False, fast: bool = True
+) -> mjcf.RootElement:
+    """The whole MJCF model; `image_size` sets the offscreen buffer (no larger than needed, for speed).
+
+    `fast=False` keeps the Menagerie meshes, 4096-px shadows and 4x multisampling (MuJoCo's defaults):
+    the reference that bench/bench_sim.py compares against.
+    """
     if embodiment not in EMBODIMENTS:
         raise ValueError(f"embodiment={embodiment!r}: choose one of {EMBODIMENTS}")
     root = mjcf.RootElement(model=f"claw_tabletop_{embodiment}")
@@ -216,15 +226,15 @@ def build_scene(embodiment: str = "ur5e", image_size: int = 64, wrist_camera: bo
     visual = root.visual
     getattr(visual, "global").offwidth = max(image_size, 64)
     getattr(visual, "global").offheight = max(image_size, 64)
-    visual.quality.shadowsize = 0
-    visual.quality.offsamples = 0
+    visual.quality.shadowsize = 0 if fast else 4096
+    visual.quality.offsamples = 0 if fast else 4
     visual.headlight.ambient = (0.35, 0.35, 0.35)
     visual.headlight.diffuse = (0.55, 0.55, 0.55)
     visual.headlight.specular = (0.0, 0.0, 0.0)
     visual.map.znear = 0.05
     visual.map.zfar = 6.0
     world = root.worldbody
-    world.add("light", name="sun", pos=(0.6, 0.0, 1.5), dir=(-0.2, 0.0, -1.0), directional=True, castshadow=False,
+    world.add("light", name="sun", pos=(0.6, 0.0, 1.5), dir=(-0.2, 0.0, -1.0), directional=True, castshadow=not fast,
               diffuse=(0.45, 0.45, 0.45))
     world.add("camera", name="front", pos=FRONT_CAMERA_POS, xyaxes=look_at_xyaxes(FRONT_CAMERA_POS, FRONT_CAMERA_TARGET),
               fovy=45)
@@ -233,7 +243,7 @@ def build_scene(embodiment: str = "ur5e", image_size: int = 64, wrist_camera: bo
     _add_duck(world)
     _add_cup(world)
     if embodiment == "ur5e":
-        _add_ur5e(root, wrist_camera)
+        _add_ur5e(root, wrist_camera, fast)
     else:
         _add_hand(world, wrist_camera)
     return root

@@ -27,6 +27,7 @@ class Waypoint:
     grip: float
     tol: float = 0.012
     hold: int = 0  # extra steps to wait once reached (e.g. for the fingers to close)
+    speed: float = 1.0  # fraction of the operator's speed (slower while carrying the cup)
 
 
 class _Operator:
@@ -51,8 +52,9 @@ class _Operator:
         dist = float(np.linalg.norm(err))
         step = err / MAX_DELTA
         norm = float(np.linalg.norm(step))
-        if norm > self.speed:
-            step *= self.speed / norm
+        speed = self.speed * wp.speed
+        if norm > speed:
+            step *= speed / norm
         self._jitter = 0.7 * self._jitter + 0.3 * self.rng.normal(0.0, self.noise, 3)
         scale = min(1.0, dist / 0.03)  # no jitter when settling on a waypoint
         return np.clip(step + scale * self._jitter, -1, 1), dist <= wp.tol
@@ -136,10 +138,10 @@ class _Operator:
     def _place_cup(self, where_fn):
         """Carries the held cup above `where_fn()` (xy, re-read on arrival), lowers it and lets go."""
         xy = where_fn()
-        yield Waypoint(np.array([xy[0], xy[1], CARRY_Z]) + self.offset(), CLOSED, tol=0.015)
+        yield Waypoint(np.array([xy[0], xy[1], CARRY_Z]) + self.offset(), CLOSED, tol=0.015, speed=0.6)
         xy = where_fn()
-        yield Waypoint(np.array([xy[0], xy[1], CARRY_Z]), CLOSED, tol=0.006)
-        yield Waypoint(np.array([xy[0], xy[1], KNOB_CENTER_Z + 0.01]), CLOSED, tol=0.01)
+        yield Waypoint(np.array([xy[0], xy[1], CARRY_Z]), CLOSED, tol=0.006, speed=0.6)
+        yield Waypoint(np.array([xy[0], xy[1], KNOB_CENTER_Z + 0.01]), CLOSED, tol=0.01, speed=0.6)
         yield Waypoint(np.array([xy[0], xy[1], KNOB_CENTER_Z + 0.004]), OPEN, tol=0.02, hold=5)
 
     def _retreat(self):
