@@ -85,6 +85,12 @@ def task_text(cfg: RecordConfig) -> str:
     return TASKS[cfg.task].instruction if cfg.mode == "demo" else f"play {cfg.embodiment}"
 
 
+def robot_type(cfg: RecordConfig) -> str:
+    # One robot_type for all play: LeRobot's aggregate_datasets merges only equal robot types, and the
+    # embodiment is already in the task text.
+    return cfg.embodiment if cfg.mode == "demo" else "claw_sim_play"
+
+
 def _parts_dir(root: Path) -> Path:
     return root.with_name(root.name + ".parts")
 
@@ -161,7 +167,7 @@ def record(cfg: RecordConfig) -> dict:
             index = len(finished)
             tmp = parts / f"part-{index:04d}.tmp"
             ds = LeRobotDataset.create(
-                cfg.repo_id, fps=10, features=dataset_features(cfg), root=tmp, robot_type=cfg.embodiment, use_videos=True
+                cfg.repo_id, fps=10, features=dataset_features(cfg), root=tmp, robot_type=robot_type(cfg), use_videos=True
             )
             part_eps, part_skipped = [], []
             while len(part_eps) < cfg.part_size and len(episodes) + len(part_eps) < cfg.episodes:
