@@ -72,10 +72,10 @@ def test_check_failure_is_reported_with_the_reason(tmp_path):
 
 
 def _eval_info(path: Path, scores: list[float]) -> Path:
-    """An eval_info.json in lerobot 0.6.1's layout (per_task → metrics → max_rewards)."""
+    """An eval_info.json in lerobot 0.6.1's layout (per_task → metrics → sum_rewards = progress)."""
     path.mkdir(parents=True)
     info = {"per_task": [{"task_group": "claw_ur5", "task_id": 0,
-                          "metrics": {"sum_rewards": scores, "max_rewards": scores, "successes": [s > 0 for s in scores]}}],
+                          "metrics": {"sum_rewards": scores, "max_rewards": [min(s, 1.0) for s in scores], "successes": [s > 0 for s in scores]}}],
             "overall": {"avg_max_reward": sum(scores) / len(scores)}}
     (path / "eval_info.json").write_text(json.dumps(info))
     return path / "eval_info.json"
@@ -128,3 +128,27 @@ def test_presets_and_pipeline_commands(tmp_path):
     assert any("IMAGENET1K_V1" in a for a in next(s for s in gpu.stages() if s.name == "scratch_push_duck").command)
     # Every command is a console script of this venv.
     assert all(Path(s.command[0]).parent == Path(sys.executable).parent for s in stages.values())
+
+
+def test_parallel_jobs_overlap_and_respect_dependencies(tmp_path):
+    a, b, c = tmp_path / "a.txt", tmp_path / "b.txt", tmp_path / "c.txt"
+    # `a` only finishes once `b` exists: with one job at a time it would time out.
+    wait_for_b = [sys.executable, "-c",
+                  f"import pathlib, time\nfor _ in range(600):\n    if pathlib.Path({str(b)!r}).exists(): break\n"
+                  f"    time.sleep(0.05)\nelse: raise SystemExit('b never appeared')\npathlib.Path({str(a)!r}).write_text('A')"]
+    copy_a = [sys.executable, "-c", f"import pathlib; pathlib.Path({str(c)!r}).write_text(pathlib.Path({str(a)!r}).read_text())"]
+    stages = [Stage("a", "stage a", a, wait_for_b), Stage("b", "stage b", b, _writer(b, "B")),
+              Stage("c", "stage c", c, copy_a, deps=("a",))]
+    results = StageRunner(tmp_path, jobs=2).run_all(stages)
+    assert [r.name for r in results] == ["a", "b", "c"] and c.read_text() == "A"
+    with pytest.raises(ValueError, match="not earlier stages"):
+        StageRunner(tmp_path).run_all([Stage("x", "x", c, copy_a, deps=("y",)), Stage("y", "y", a, copy_a)])
+
+
+def test_parallel_failure_lets_running_stages_finish(tmp_path):
+    ok, bad, later = tmp_path / "ok.txt", tmp_path / "bad.txt", tmp_path / "later.txt"
+    stages = [Stage("bad", "stage bad", bad, _writer(bad, "x", fail=True)), Stage("ok", "stage ok", ok, _writer(ok, "ok")),
+              Stage("later", "stage later", later, _writer(later, "l"), deps=("bad",))]
+    with pytest.raises(StageFailed):
+        StageRunner(tmp_path, jobs=2).run_all(stages)
+    assert (tmp_path / ".stages" / "ok.json").exists() and not later.exists()

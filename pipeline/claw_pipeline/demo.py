@@ -59,6 +59,8 @@ class DemoConfig:
     pretrain_steps: int | None = None
     finetune_steps: int | None = None
     scratch_steps: int | None = None
+    # Stages run at once when their inputs are ready (null = the preset's: 2 for quick, else 1).
+    jobs: int | None = None
     # Seed of every lerobot-train run.
     seed: int = 1000
     # Stage names to run again even if they finished.
@@ -121,20 +123,25 @@ class Pipeline:
                 f"--policy.pretrained_backbone_weights={backbone}"]
 
     def _eval(self, ckpt: Path, task: str, out: Path) -> list[str]:
+        length = self.p.eval_episode_length
         return [
             cli("lerobot-eval"), f"--policy.path={ckpt}", "--env.type=claw_ur5", f"--env.task={task}",
             f"--eval.n_episodes={self.p.eval_episodes}",
             f"--eval.batch_size={min(self.p.eval_batch_size, self.p.eval_episodes)}",
             "--eval.use_async_envs=false", f"--policy.device={self.p.device}", f"--output_dir={out}",
+            *([f"--env.episode_length={length}"] if length else []),
         ]
 
     # --- stages -------------------------------------------------------------------------------------
     def stages(self) -> list[Stage]:
         p, s = self.p, []
-        for emb, (repo, root) in self.play.items():
+        for offset, (emb, (repo, root)) in enumerate(self.play.items()):
+            # Disjoint seed ranges: the two embodiments see different layouts, and neither sees the
+            # demos' (seeds from 0) or lerobot-eval's (seeds from 1000) layouts.
             s.append(Stage(f"record_play_{emb}", f"record {p.play_episodes} play episodes ({emb})", root,
                            [cli("claw-sim-record"), "--mode=play", f"--embodiment={emb}",
-                            f"--episodes={p.play_episodes}", f"--repo_id={repo}", f"--root={root}",
+                            f"--episodes={p.play_episodes}", f"--play_steps={p.play_steps}",
+                            f"--seed={100_000 * (offset + 1)}", f"--repo_id={repo}", f"--root={root}",
                             *p.extra_record_args],
                            check=_dataset_check(root)))
         repos = ",".join(r for r, _ in self.play.values())
@@ -142,26 +149,27 @@ class Pipeline:
         s.append(Stage("merge_play", "merge robot + hand play", self.merged[1],
                        [cli("lerobot-edit-dataset"), f"--new_repo_id={self.merged[0]}", f"--new_root={self.merged[1]}",
                         "--operation.type=merge", f"--operation.repo_ids=[{repos}]", f"--operation.roots=[{roots}]"],
-                       check=_dataset_check(self.merged[1])))
+                       check=_dataset_check(self.merged[1]), deps=tuple(f"record_play_{e}" for e in self.play),
+                       before=lambda: _same_robot_type([r for _, r in self.play.values()], "claw_tabletop_play")))
         s.append(Stage("train_claw", f"train claw ({p.claw_steps} steps)", self.claw_run,
                        self._train(self.claw_run, self.merged, p.claw_steps, p.claw_batch_size,
                                    ["--policy.type=claw", *p.claw_args]),
-                       check=_ckpt_check(self.claw_run)))
+                       check=_ckpt_check(self.claw_run), deps=("merge_play",)))
         claw_ckpt = self.claw_run / CKPT
         s.append(Stage("diagnose_claw", "claw-diagnose (ΔPSNR, leakage, latent spread)", self.diagnostics,
                        [cli("claw-diagnose"), f"--policy.path={claw_ckpt}", f"--dataset.repo_id={self.merged[0]}",
                         f"--dataset.root={self.merged[1]}", f"--output={self.diagnostics}"],
-                       check=_json_check(self.diagnostics)))
+                       check=_json_check(self.diagnostics), deps=("train_claw",)))
         s.append(Stage("relabel", "claw-relabel play → latent actions", self.latent[1],
                        [cli("claw-relabel"), f"--dataset.repo_id={self.merged[0]}", f"--dataset.root={self.merged[1]}",
                         f"--policy.path={claw_ckpt}", f"--output_repo_id={self.latent[0]}",
                         f"--output_root={self.latent[1]}"],
-                       check=_dataset_check(self.latent[1])))
+                       check=_dataset_check(self.latent[1]), deps=("train_claw",)))
         s.append(Stage("pretrain_claw_act", f"pretrain claw_act on latents ({p.pretrain_steps} steps)",
                        self.pretrain_run,
                        self._train(self.pretrain_run, self.latent, p.pretrain_steps, p.act_batch_size,
                                    self._act_policy("pretrain")),
-                       check=_ckpt_check(self.pretrain_run)))
+                       check=_ckpt_check(self.pretrain_run), deps=("relabel",)))
         for task, (repo, root) in self.demos.items():
             s.append(Stage(f"record_demos_{task}", f"record {p.demo_episodes} teleop demos ({task})", root,
                            [cli("claw-sim-record"), f"--task={task}", f"--episodes={p.demo_episodes}",
@@ -172,17 +180,18 @@ class Pipeline:
             s.append(Stage(f"finetune_{task}", f"fine-tune claw_act on {task} ({p.finetune_steps} steps)", ft,
                            self._train(ft, (repo, root), p.finetune_steps, p.act_batch_size,
                                        [f"--policy.path={self.pretrain_run / CKPT}", "--policy.stage=finetune"]),
-                           check=_ckpt_check(ft)))
+                           check=_ckpt_check(ft), deps=("pretrain_claw_act", f"record_demos_{task}")))
             sc = self.scratch_runs[task]
             s.append(Stage(f"scratch_{task}", f"train scratch ACT on {task} ({p.scratch_steps} steps)", sc,
                            self._train(sc, (repo, root), p.scratch_steps, p.act_batch_size,
                                        self._act_policy("scratch")),
-                           check=_ckpt_check(sc)))
+                           check=_ckpt_check(sc), deps=(f"record_demos_{task}",)))
         for task in self.cfg.tasks:
-            for row, run in (("scratch", self.scratch_runs[task]), ("claw_act", self.finetune_runs[task])):
+            for row, run, dep in (("scratch", self.scratch_runs[task], f"scratch_{task}"),
+                                  ("claw_act", self.finetune_runs[task], f"finetune_{task}")):
                 out = self.evals[row][task]
                 s.append(Stage(f"eval_{row}_{task}", f"lerobot-eval {row} on {task} ({p.eval_episodes} trials)", out,
-                               self._eval(run / CKPT, task, out), check=_eval_check(out)))
+                               self._eval(run / CKPT, task, out), check=_eval_check(out), deps=(dep,)))
         if self.cfg.viz:
             first_task = self.cfg.tasks[0]
             viz = [cli("claw-viz"), "--view=all", f"--dataset.repo_id={self.latent[0]}",
@@ -192,7 +201,10 @@ class Pipeline:
                    f"--device={p.device}", f"--output={self.rrd}"]
             if p.viz_sampling_steps is not None:
                 viz.append(f"--num_sampling_steps={p.viz_sampling_steps}")
-            s.append(Stage("viz", "claw-viz: episode, imagination, transfer, retrieval, policy", self.rrd, viz))
+            if p.eval_episode_length:
+                viz.append(f"--max_steps={p.eval_episode_length}")
+            s.append(Stage("viz", "claw-viz: episode, imagination, transfer, retrieval, policy", self.rrd, viz,
+                           deps=("relabel", f"finetune_{first_task}")))
         return s
 
     def paths(self) -> dict[str, str]:
@@ -211,6 +223,18 @@ class Pipeline:
             out["rerun recording"] = self.rrd
         out["logs"] = self.root / "logs"
         return {k: str(v) for k, v in out.items()}
+
+
+def _same_robot_type(roots: list[Path], name: str) -> None:
+    """LeRobot's merge refuses datasets whose `robot_type` differs, and claw-sim-record tags play with
+    its embodiment (ur5e / hand). Play is image-only, so the tag is only a label: give both one name
+    (the embodiment stays in each episode's task text `play <embodiment>`)."""
+    infos = [Path(r) / "meta" / "info.json" for r in roots]
+    metas = [json.loads(p.read_text()) for p in infos]
+    if len({m.get("robot_type") for m in metas}) > 1:
+        for path, meta in zip(infos, metas, strict=True):
+            meta["robot_type"] = name
+            path.write_text(json.dumps(meta, indent=4))
 
 
 def _dataset_check(root: Path):
@@ -256,8 +280,10 @@ def run_demo(cfg: DemoConfig) -> dict:
     (pipe.root / "datasets").mkdir(exist_ok=True)
     (pipe.root / "diagnostics").mkdir(exist_ok=True)
     (pipe.root / "viz").mkdir(exist_ok=True)
-    print(f"claw-demo: preset {pipe.p.name}, {len(stages)} stages, output {pipe.root}", flush=True)
-    results = StageRunner(pipe.root, verbose=cfg.verbose, redo=set(cfg.redo)).run_all(stages)
+    print(f"claw-demo: preset {pipe.p.name}, {len(stages)} stages, output {pipe.root}, "
+          f"{cfg.jobs if cfg.jobs is not None else pipe.p.jobs} at a time", flush=True)
+    jobs = cfg.jobs if cfg.jobs is not None else pipe.p.jobs
+    results = StageRunner(pipe.root, verbose=cfg.verbose, redo=set(cfg.redo), jobs=jobs).run_all(stages)
     report = build_report(
         preset=pipe.p.name,
         tasks=list(cfg.tasks),

@@ -21,9 +21,11 @@ class Preset:
     name: str
     # Data.
     play_episodes: int  # per embodiment (robot arm and the second "hand" embodiment)
+    play_steps: int  # frames per play episode (10 Hz)
     demo_episodes: int  # teleoperated demos per task (the paper: 20)
     eval_episodes: int  # lerobot-eval trials per task and policy (the paper: 10)
     eval_batch_size: int
+    eval_episode_length: int | None  # env steps per trial; None = the task's default (150/150/300)
     # CLAW world model + LAM.
     claw_steps: int
     claw_batch_size: int
@@ -38,6 +40,7 @@ class Preset:
     viz_horizon: int
     viz_sampling_steps: int | None
     device: str = "cpu"
+    jobs: int = 1  # stages run at once (their inputs permitting)
     extra_record_args: tuple[str, ...] = field(default_factory=tuple)
 
     def with_overrides(self, **kwargs) -> Preset:
@@ -63,12 +66,17 @@ PRESETS: dict[str, Preset] = {
     "quick": Preset(
         name="quick",
         play_episodes=2,
+        play_steps=24,
         demo_episodes=2,
         eval_episodes=2,
         eval_batch_size=2,
+        eval_episode_length=30,
         claw_steps=4,
         claw_batch_size=4,
-        claw_args=("--policy.preset=small",),
+        # The small preset shrunk further: the point is that every stage runs, not what it learns.
+        claw_args=("--policy.preset=small", "--policy.lam_dim=32", "--policy.lam_depth=1", "--policy.lam_heads=2",
+                   "--policy.wm_dim=32", "--policy.wm_depth=2", "--policy.wm_heads=2", "--policy.num_sampling_steps=4",
+                   "--policy.diagnostics_freq=0"),
         pretrain_steps=4,
         finetune_steps=4,
         scratch_steps=4,
@@ -76,13 +84,17 @@ PRESETS: dict[str, Preset] = {
         act_args=_TINY_ACT,
         viz_horizon=4,
         viz_sampling_steps=4,
+        # Child start-up (imports) dominates these tiny stages; two at once use both cores.
+        jobs=2,
     ),
     "cpu": Preset(
         name="cpu",
         play_episodes=20,
+        play_steps=100,
         demo_episodes=20,
         eval_episodes=10,
         eval_batch_size=5,
+        eval_episode_length=None,
         claw_steps=1500,
         claw_batch_size=16,
         claw_args=("--policy.preset=small",),
@@ -97,9 +109,11 @@ PRESETS: dict[str, Preset] = {
     "gpu": Preset(
         name="gpu",
         play_episodes=200,
+        play_steps=200,
         demo_episodes=20,
         eval_episodes=10,
         eval_batch_size=10,
+        eval_episode_length=None,
         claw_steps=30000,
         claw_batch_size=128,
         claw_args=("--policy.preset=paper",),

@@ -1,9 +1,9 @@
 """The `claw-demo` report: the paper's Table 3 from lerobot-eval results, CLAW diagnostics, timings.
 
-The progress score of a trial is the maximum per-step reward of the episode as lerobot-eval records
-it (`eval_info.json` → `per_task[*].metrics.max_rewards`), because the `claw_ur5` env rewards each
-step with the task's stage score (0/1 for Push and Cover, 0–3 for Push-Cover); an `eval_info.json`
-that carries an explicit per-episode `progress` list takes precedence.
+The progress score of a trial is the episode's sum of rewards as lerobot-eval records it
+(`eval_info.json` → `per_task[*].metrics.sum_rewards`), because the `claw_ur5` env pays a reward of 1
+once for each stage reached (docs/sim.md): 0/1 for Push and Cover, 0–3 for Push-Cover. An
+`eval_info.json` that carries an explicit per-episode `progress` list takes precedence.
 """
 
 from __future__ import annotations
@@ -33,9 +33,9 @@ def read_progress_scores(eval_info_path: Path) -> list[float]:
     if "per_task" in info:  # lerobot 0.6 layout
         for task in info["per_task"]:
             metrics = task.get("metrics", {})
-            scores.extend(metrics.get("progress", metrics.get("max_rewards", [])))
+            scores.extend(metrics.get("progress", metrics.get("sum_rewards", [])))
     elif "per_episode" in info:  # older single-env layout
-        scores = [ep.get("progress", ep["max_reward"]) for ep in info["per_episode"]]
+        scores = [ep.get("progress", ep["sum_reward"]) for ep in info["per_episode"]]
     if not scores:
         raise ValueError(f"{path} holds no per-episode results (keys: {sorted(info)})")
     return [float(s) for s in scores]
@@ -83,7 +83,7 @@ def build_report(
         "tasks": tasks,
         "table3": table,
         "paper_table3": PAPER_TABLE3,
-        "score": "progress score per trial = max stage score reached in the episode (0-1; Push-Cover 0-3)",
+        "score": "progress score per trial = stages reached in the episode (sum of the env's stage rewards; Push, Cover 0-1; Push-Cover 0-3)",
         "diagnostics": diagnostics,
         "stages": stages,
         "total_wall_s": total_wall_s,

@@ -17,6 +17,7 @@ import subprocess
 import sys
 import time
 from collections.abc import Callable
+from concurrent.futures import FIRST_COMPLETED, Future, ThreadPoolExecutor, wait
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -39,7 +40,9 @@ class Stage:
 
     `command` is the argv of a console script (run with the venv's bin dir first on PATH) or None
     for an in-process `func`. `output` is what the stage writes; it is removed before a redo.
-    `check` runs after a zero exit and raises with a clear message when the output is unusable.
+    `check` runs after a zero exit and raises with a clear message when the output is unusable;
+    `before` runs just before the command (e.g. to prepare its inputs). `deps` names the stages whose
+    outputs it reads; with `jobs > 1` a stage starts as soon as they are done.
     """
 
     name: str
@@ -48,6 +51,8 @@ class Stage:
     command: list[str] | None = None
     func: Callable[[], None] | None = None
     check: Callable[[], None] | None = None
+    before: Callable[[], None] | None = None
+    deps: tuple[str, ...] = ()
     env: dict[str, str] = field(default_factory=dict)
 
 
@@ -83,12 +88,15 @@ def cli(name: str) -> str:
 class StageRunner:
     """Runs stages in order, skipping finished ones; records timings in the markers."""
 
-    def __init__(self, root: Path, verbose: bool = False, redo: set[str] | None = None):
+    def __init__(self, root: Path, verbose: bool = False, redo: set[str] | None = None, jobs: int = 1):
         self.root = Path(root)
         self.marker_dir = self.root / ".stages"
         self.log_dir = self.root / "logs"
         self.verbose = verbose
         self.redo = set(redo or ())
+        if jobs < 1:
+            raise ValueError(f"--jobs={jobs} must be at least 1")
+        self.jobs = jobs
         self.results: list[StageResult] = []
 
     def marker(self, name: str) -> Path:
@@ -98,17 +106,49 @@ class StageRunner:
         return self.marker(stage.name).exists() and stage.output.exists() and stage.name not in self.redo
 
     def run_all(self, stages: list[Stage]) -> list[StageResult]:
+        """Runs the stages in list order, up to `jobs` at once among those whose `deps` are done.
+
+        On a failure no new stage starts; the running ones finish (and get their markers), then the
+        first failure is raised. Results come back in list order.
+        """
         names = [s.name for s in stages]
         if len(set(names)) != len(names):
             raise ValueError(f"duplicate stage names in {names}")
         unknown = self.redo - set(names)
         if unknown:
             raise ValueError(f"--redo names unknown stages {sorted(unknown)}; stages are {names}")
+        for st in stages:
+            missing = [d for d in st.deps if d not in names[: names.index(st.name)]]
+            if missing:
+                raise ValueError(f"stage {st.name} depends on {missing}, which are not earlier stages")
         self.marker_dir.mkdir(parents=True, exist_ok=True)
         self.log_dir.mkdir(parents=True, exist_ok=True)
         n = len(stages)
-        for i, stage in enumerate(stages, 1):
-            self.results.append(self.run_one(stage, f"[{i}/{n}]"))
+        counters = {st.name: f"[{i}/{n}]" for i, st in enumerate(stages, 1)}
+        results: dict[str, StageResult] = {}
+        pending = list(stages)
+        failure: BaseException | None = None
+        with ThreadPoolExecutor(max_workers=self.jobs) as pool:
+            running: dict[Future, Stage] = {}
+            while pending or running:
+                if failure is None:
+                    for st in [s for s in pending if all(d in results for d in s.deps)]:
+                        if len(running) >= self.jobs:
+                            break
+                        pending.remove(st)
+                        running[pool.submit(self.run_one, st, counters[st.name])] = st
+                if not running:
+                    break
+                done, _ = wait(running, return_when=FIRST_COMPLETED)
+                for fut in done:
+                    st = running.pop(fut)
+                    try:
+                        results[st.name] = fut.result()
+                    except BaseException as exc:  # noqa: BLE001  (re-raised below, after the others finish)
+                        failure = failure or exc
+        if failure is not None:
+            raise failure
+        self.results = [results[name] for name in names]
         return self.results
 
     def run_one(self, stage: Stage, counter: str) -> StageResult:
@@ -123,9 +163,11 @@ class StageRunner:
         print(f"{counter} {stage.title} ...", flush=True)
         log = self.log_dir / f"{stage.name}.log"
         start = time.perf_counter()
+        if stage.before is not None:
+            stage.before()
         if stage.command is not None:
             print("    $ " + " ".join(stage.command), flush=True)
-            self._run_command(stage, log)
+            self._run_command(stage, log, counter)
         elif stage.func is not None:
             stage.func()
         if stage.check is not None:
@@ -143,14 +185,14 @@ class StageRunner:
         print(f"{counter} {stage.title} ... done in {wall:.1f} s", flush=True)
         return StageResult(stage.name, stage.title, "ran", wall, str(stage.output), stage.command, str(log))
 
-    def _run_command(self, stage: Stage, log: Path) -> None:
+    def _run_command(self, stage: Stage, log: Path, counter: str) -> None:
         env = {**os.environ, **stage.env}
         env["PATH"] = f"{venv_bin()}{os.pathsep}{env.get('PATH', '')}"
         with open(log, "wb") as fh:
             proc = subprocess.Popen(stage.command, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, env=env)
             assert proc.stdout is not None
             try:
-                self._pump(proc.stdout, fh)
+                self._pump(proc.stdout, fh, f"    {counter} " if self.jobs > 1 else "    ")
                 rc = proc.wait()
             except BaseException:
                 # Ctrl-C / kill of the demo: stop the child too, so the redo starts from a clean slate.
@@ -164,7 +206,7 @@ class StageRunner:
             tail = log.read_bytes()[-6000:].decode(errors="replace")
             raise StageFailed(f"{stage.title}: `{' '.join(stage.command)}` exited {rc}\n--- log tail ({log}) ---\n{tail}")
 
-    def _pump(self, stream, fh) -> None:
+    def _pump(self, stream, fh, prefix: str) -> None:
         """Copies the child's output to the log; shows it all (verbose) or progress lines, throttled."""
         pending, last_shown, unshown = b"", 0.0, None
         while True:
@@ -185,12 +227,12 @@ class StageRunner:
                     continue
                 now = time.monotonic()
                 if now - last_shown >= _SHOW_EVERY_S or "rror" in text:
-                    print("    " + text[-160:], flush=True)
+                    print(prefix + text[-160:], flush=True)
                     last_shown, unshown = now, None
                 else:
                     unshown = text
         if unshown is not None:
-            print("    " + unshown[-160:], flush=True)
+            print(prefix + unshown[-160:], flush=True)
 
 
 def _remove(path: Path) -> None:

@@ -132,7 +132,7 @@ def write_views(cfg: VizConfig) -> Path:
         elif view == "imagination":
             res = log_imagination(rec, data, policy, cfg.episode, cfg.start_frame, cfg.horizon, cfg.device,
                                   cfg.num_sampling_steps, cfg.seed)
-            logging.info("imagination PSNR per step (dB): %s", [round(p, 2) for p in res["psnr"]])
+            print(f"[claw-viz] imagination PSNR per step (dB): {[round(p, 2) for p in res['psnr']]}", flush=True)
             tabs.append(res["view"])
         elif view == "transfer":
             tabs.append(log_transfer(rec, data, policy, cfg.episode, cfg.target_episode, cfg.start_frame,
