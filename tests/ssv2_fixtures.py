@@ -10,8 +10,13 @@ import json
 from pathlib import Path
 
 import numpy as np
+from conftest import run_cli
 
-TEMPLATES = ["Pushing [something] from left to right", "Putting [something] on a surface", "Tearing [something] into two pieces"]
+TEMPLATES = [
+    "Pushing [something] from left to right",
+    "Putting [something] on a surface",
+    "Tearing [something] into two pieces",
+]
 
 
 def clip_frames(seed: int, num_frames: int, height: int = 48, width: int = 64) -> np.ndarray:
@@ -63,7 +68,10 @@ def make_ssv2(
     """
     videos, labels = root / "videos", root / "labels"
     labels.mkdir(parents=True, exist_ok=True)
-    classes = {(t if bracketed_class_keys else t.replace("[", "").replace("]", "")): str(i) for i, t in enumerate(TEMPLATES)}
+    classes = {
+        (t if bracketed_class_keys else t.replace("[", "").replace("]", "")): str(i)
+        for i, t in enumerate(TEMPLATES)
+    }
     (labels / "labels.json").write_text(json.dumps(classes, indent=1))
     for split, ids in (("train", train_ids), ("validation", validation_ids), ("test", test_ids)):
         entries = []
@@ -73,9 +81,20 @@ def make_ssv2(
                 entries.append({"id": str(clip_id)})
             else:
                 label = template.replace("[something]", f"object {clip_id}")
-                entries.append({"id": str(clip_id), "label": label, "template": template, "placeholders": [f"object {clip_id}"]})
-            write_video(videos / f"{clip_id}.webm", clip_frames(clip_id, num_frames + clip_id % 3, height, width))
-        (labels / f"something-something-v2-{split}.json").write_text(json.dumps(entries, indent=1, ensure_ascii=False))
+                entries.append(
+                    {
+                        "id": str(clip_id),
+                        "label": label,
+                        "template": template,
+                        "placeholders": [f"object {clip_id}"],
+                    }
+                )
+            write_video(
+                videos / f"{clip_id}.webm", clip_frames(clip_id, num_frames + clip_id % 3, height, width)
+            )
+        (labels / f"something-something-v2-{split}.json").write_text(
+            json.dumps(entries, indent=1, ensure_ascii=False)
+        )
     return videos, labels
 
 
@@ -92,7 +111,10 @@ def expected_length(clip_id: int, num_frames: int = 8) -> int:
 
 
 def read_episodes(
-    root: Path, repo_id: str = "local/x", key_column: str = "ssv2.video_id", camera_key: str = "observation.images.front"
+    root: Path,
+    repo_id: str = "local/x",
+    key_column: str = "ssv2.video_id",
+    camera_key: str = "observation.images.front",
 ) -> list[dict]:
     """Every episode of the dataset at `root`, in order: key, task, extra columns and uint8 frames (T, 3, H, W)."""
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
@@ -109,3 +131,27 @@ def read_episodes(
     for ep in episodes:
         ep["frames"] = np.stack(ep["frames"])
     return episodes
+
+
+TINY_CLAW = ["--policy.type=claw", "--policy.preset=small", "--policy.image_size=16", "--policy.lam_dim=32",
+             "--policy.lam_depth=1", "--policy.lam_heads=2", "--policy.wm_dim=32", "--policy.wm_depth=2",
+             "--policy.wm_heads=2", "--policy.diagnostics_freq=0", "--policy.adversarial_steps=10",
+             "--policy.device=cpu", "--wandb.enable=false", "--num_workers=0", "--batch_size=4", "--log_freq=1"]  # fmt: skip
+
+
+def train_claw_two_steps(repo_id: str, root: Path, out: Path) -> None:
+    """`lerobot-train --policy.type=claw` reads the converted dataset as it is (extra columns included)."""
+    dataset = [f"--dataset.repo_id={repo_id}", f"--dataset.root={root}", "--dataset.video_backend=pyav"]
+    proc = run_cli(
+        ["lerobot-train", *TINY_CLAW, *dataset, "--steps=2", "--save_freq=2", f"--output_dir={out}"],
+        timeout=600,
+    )
+    assert "step:2 " in proc.stdout + proc.stderr
+    assert (out / "checkpoints" / "000002" / "pretrained_model" / "model.safetensors").is_file()
+
+
+def open_in_dataset_viz(repo_id: str, root: Path, out: Path) -> None:
+    run_cli(["lerobot-dataset-viz", "--repo-id", repo_id, "--root", str(root), "--episode-index", "0", "--save", "1",
+             "--output-dir", str(out), "--num-workers", "0"], timeout=600)  # fmt: skip
+    (rrd,) = out.glob("*.rrd")
+    assert rrd.stat().st_size > 1000

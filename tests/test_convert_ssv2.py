@@ -9,7 +9,17 @@ from pathlib import Path
 import numpy as np
 import pytest
 from conftest import run_cli
-from ssv2_fixtures import clip_frames, expected_class, expected_length, expected_task, make_ssv2, read_episodes, write_video
+from ssv2_fixtures import (
+    clip_frames,
+    expected_class,
+    expected_length,
+    expected_task,
+    make_ssv2,
+    open_in_dataset_viz,
+    read_episodes,
+    train_claw_two_steps,
+    write_video,
+)
 
 GOOD = [1, 2, 3, 4]
 NON_ASCII_ID, NON_ASCII_LABEL = 9, "Putting café on a 桌子 — gently"
@@ -34,7 +44,9 @@ def make_bad_ssv2(root: Path) -> tuple[Path, Path]:
     entries = [e if e["id"] != str(NON_ASCII_ID) else {**e, "label": NON_ASCII_LABEL} for e in entries]
     for clip_id in (5, 6, 7, 8, 10):
         template = "Putting [something] on a surface"
-        entries.append({"id": str(clip_id), "label": f"clip {clip_id}", "template": template, "placeholders": ["x"]})
+        entries.append(
+            {"id": str(clip_id), "label": f"clip {clip_id}", "template": template, "placeholders": ["x"]}
+        )
     entries[-1]["label"] = ""  # id 10: a label entry with no text
     entries += [
         {"id": "../evil", "label": "escape", "template": "x", "placeholders": []},
@@ -55,7 +67,9 @@ def make_bad_ssv2(root: Path) -> tuple[Path, Path]:
 
 def convert(videos, labels, root, *extra, env=None, check=True):
     args = [f"--videos_dir={videos}", f"--labels_dir={labels}", "--repo_id=local/ssv2", f"--root={root}"]
-    return run_cli(["claw-convert-ssv2", *args, "--clips_per_part=2", *extra], env=env, check=check, timeout=300)
+    return run_cli(
+        ["claw-convert-ssv2", *args, "--clips_per_part=2", *extra], env=env, check=check, timeout=300
+    )
 
 
 @pytest.fixture(scope="module")
@@ -75,7 +89,9 @@ def clean_episodes(clean_run):
     return read_episodes(clean_run[0], "local/ssv2")
 
 
-def test_clean_run_has_one_episode_per_good_clip_with_label_class_and_frames(ssv2_input, clean_run, clean_episodes):
+def test_clean_run_has_one_episode_per_good_clip_with_label_class_and_frames(
+    ssv2_input, clean_run, clean_episodes
+):
     root, proc = clean_run
     assert [ep["key"] for ep in clean_episodes] == CONVERTED
     for ep in clean_episodes:
@@ -146,18 +162,26 @@ def test_kill_at_any_stage_then_resume_gives_the_clean_result(ssv2_input, clean_
         assert a["task"] == b["task"]
         np.testing.assert_array_equal(a["frames"], b["frames"])  # same input, same encoder: bit-identical
     report = json.loads((root / "meta" / "claw_conversion_report.json").read_text())
-    assert report["counts"]["skipped"] == 11 and len({s["key"] + s["reason"] for s in report["skipped"]}) == 11
+    assert (
+        report["counts"]["skipped"] == 11 and len({s["key"] + s["reason"] for s in report["skipped"]}) == 11
+    )
 
 
 def test_shards_then_merge_equal_the_single_machine_run(ssv2_input, clean_episodes, tmp_path):
     convert(*ssv2_input, tmp_path / "shard_0", "--shard_index=0", "--num_shards=2", "--num_workers=2")
     convert(*ssv2_input, tmp_path / "shard_1", "--shard_index=1", "--num_shards=2")
-    shard_reports = [json.loads((tmp_path / f"shard_{i}" / "meta" / "claw_conversion_report.json").read_text()) for i in (0, 1)]
+    shard_reports = [
+        json.loads((tmp_path / f"shard_{i}" / "meta" / "claw_conversion_report.json").read_text())
+        for i in (0, 1)
+    ]
     assert all(r["counts"]["converted"] > 0 for r in shard_reports)
     merged = tmp_path / "merged"
     merge_flags = [f"--merge_from={tmp_path}/shard_*", "--repo_id=local/ssv2", f"--root={merged}"]
     # A missing shard is refused before anything is written.
-    proc = run_cli(["claw-convert-ssv2", f"--merge_from={tmp_path}/shard_1", "--repo_id=local/ssv2", f"--root={merged}"], check=False)
+    proc = run_cli(
+        ["claw-convert-ssv2", f"--merge_from={tmp_path}/shard_1", "--repo_id=local/ssv2", f"--root={merged}"],
+        check=False,
+    )
     assert proc.returncode == 2 and "missing [0]" in proc.stderr and not merged.exists()
     run_cli(["claw-convert-ssv2", *merge_flags], timeout=300)
     episodes = read_episodes(merged, "local/ssv2")
@@ -170,18 +194,26 @@ def test_shards_then_merge_equal_the_single_machine_run(ssv2_input, clean_episod
 
 
 def test_unknown_json_shape_is_a_clear_error_naming_the_file(tmp_path):
+    from claw_dataset_tools.conversion import ConversionError
+    from claw_dataset_tools.convert_ssv2 import ConvertSSv2Config, convert_ssv2
+
     videos, labels = make_ssv2(tmp_path, train_ids=[1])
-    (labels / "something-something-v2-train.json").write_text(json.dumps({"videos": [{"id": "1"}]}))
+    train = labels / "something-something-v2-train.json"
+    train.write_text(json.dumps({"videos": [{"id": "1"}]}))
     proc = convert(videos, labels, tmp_path / "out", check=False)
     assert proc.returncode == 2
     assert "something-something-v2-train.json: unknown JSON shape" in proc.stderr
-    (labels / "something-something-v2-train.json").write_text("[{")
-    proc = convert(videos, labels, tmp_path / "out", check=False)
-    assert proc.returncode == 2 and "not valid JSON" in proc.stderr
-    (labels / "something-something-v2-train.json").write_text("[]")
+    cfg = ConvertSSv2Config(videos_dir=videos, labels_dir=labels, repo_id="local/x", root=tmp_path / "out")
+    train.write_text("[{")
+    with pytest.raises(ConversionError, match="train.json: not valid JSON"):
+        convert_ssv2(cfg)
+    train.write_text("[]")
     (labels / "labels.json").write_text("[1, 2]")
-    proc = convert(videos, labels, tmp_path / "out", check=False)
-    assert proc.returncode == 2 and "labels.json: unknown JSON shape" in proc.stderr
+    with pytest.raises(ConversionError, match="labels.json: unknown JSON shape"):
+        convert_ssv2(cfg)
+    (labels / "labels.json").unlink()
+    with pytest.raises(ConversionError, match="labels.json not found"):
+        convert_ssv2(cfg)
     assert not (tmp_path / "out").exists()
 
 
@@ -214,3 +246,10 @@ def test_test_split_resize_crop_and_bracketed_class_keys(tmp_path):
     items, extra = build_ssv2_items(videos, labels, "train")
     assert [it.columns["ssv2.class_index"] for it in items if it.skip_reason is None] == [expected_class(1)]
     assert extra["unknown_templates"] == {}
+
+
+@pytest.mark.slow
+def test_output_trains_claw_and_opens_in_dataset_viz(clean_run, tmp_path):
+    root, _ = clean_run
+    train_claw_two_steps("local/ssv2", root, tmp_path / "train")
+    open_in_dataset_viz("local/ssv2", root, tmp_path / "viz")

@@ -199,14 +199,16 @@ def convert_part(part_index: int, items: list[ClipItem], part_root: str, spec: P
     A clip is decoded completely before its first frame is added, so a decode failure leaves no trace
     in the dataset. A part where every clip was skipped leaves no folder behind.
     """
-    from lerobot.datasets.lerobot_dataset import LeRobotDataset
-
     global _episode_count
     root = Path(part_root)
     if root.exists():
         shutil.rmtree(root)
     features = {
-        spec.camera_key: {"dtype": "video", "shape": (*spec.size, 3), "names": ["height", "width", "channels"]},
+        spec.camera_key: {
+            "dtype": "video",
+            "shape": (*spec.size, 3),
+            "names": ["height", "width", "channels"],
+        },
         **spec.column_features,
     }
     dataset = None
@@ -229,7 +231,11 @@ def convert_part(part_index: int, items: list[ClipItem], part_root: str, spec: P
         if dataset is None:
             dataset = _create_dataset(root, features, spec)
         values = {
-            name: (value if spec.column_features[name]["dtype"] == "string" else np.array([value], dtype=np.int64))
+            name: (
+                value
+                if spec.column_features[name]["dtype"] == "string"
+                else np.array([value], dtype=np.int64)
+            )
             for name, value in item.columns.items()
         }
         for frame in frames:
@@ -238,6 +244,7 @@ def convert_part(part_index: int, items: list[ClipItem], part_root: str, spec: P
         episodes.append(
             {
                 "key": item.key,
+                "task": item.task,
                 "frames": int(len(frames)),
                 "source_frames": probe.expected_frames,
                 "source_fps": round(probe.fps, 3),
@@ -291,9 +298,11 @@ class Journal:
             for i, line in enumerate(lines):
                 try:
                     self.records.append(json.loads(line))
-                except json.JSONDecodeError:
+                except json.JSONDecodeError as exc:
                     if i != len(lines) - 1:
-                        raise ConversionError(f"{path}: line {i + 1} is corrupt; delete {path.parent} to start over")
+                        raise ConversionError(
+                            f"{path}: line {i + 1} is corrupt; delete {path.parent} to start over"
+                        ) from exc
 
     @property
     def header(self) -> dict | None:
@@ -419,7 +428,9 @@ def run_conversion(all_items: list[ClipItem], settings: EngineSettings, log=prin
     digest = items_digest(items)
     header = journal.header
     if header is None:
-        journal.append({"kind": "header", "fingerprint": fingerprint, "items_sha256": digest, "num_items": len(items)})
+        journal.append(
+            {"kind": "header", "fingerprint": fingerprint, "items_sha256": digest, "num_items": len(items)}
+        )
     else:
         if header["fingerprint"] != fingerprint:
             raise ConversionError(
@@ -434,7 +445,9 @@ def run_conversion(all_items: list[ClipItem], settings: EngineSettings, log=prin
 
     parts_dir = work_dir / "parts"
     num_parts = (len(items) + settings.clips_per_part - 1) // settings.clips_per_part
-    chunks = [items[i * settings.clips_per_part : (i + 1) * settings.clips_per_part] for i in range(num_parts)]
+    chunks = [
+        items[i * settings.clips_per_part : (i + 1) * settings.clips_per_part] for i in range(num_parts)
+    ]
     done = journal.parts()
     if parts_dir.exists():
         for leftover in parts_dir.iterdir():
@@ -451,7 +464,9 @@ def run_conversion(all_items: list[ClipItem], settings: EngineSettings, log=prin
     if done:
         log(f"resuming: {len(done)} of {num_parts} parts already done, {len(pending)} to go")
     start = time.perf_counter()
-    progress = tqdm(total=len(items), initial=already, desc=f"{settings.tool}", unit="clip", dynamic_ncols=True)
+    progress = tqdm(
+        total=len(items), initial=already, desc=f"{settings.tool}", unit="clip", dynamic_ncols=True
+    )
     finished_count = Counter()
 
     def record(result: dict) -> None:
@@ -477,7 +492,10 @@ def run_conversion(all_items: list[ClipItem], settings: EngineSettings, log=prin
         ctx = mp.get_context("spawn")
         queue = ctx.SimpleQueue()
         with cf.ProcessPoolExecutor(
-            max_workers=min(settings.num_workers, len(pending)), mp_context=ctx, initializer=_init_worker, initargs=(queue,)
+            max_workers=min(settings.num_workers, len(pending)),
+            mp_context=ctx,
+            initializer=_init_worker,
+            initargs=(queue,),
         ) as pool:
             futures = {pool.submit(convert_part, i, chunks[i], part_root(i), spec): i for i in pending}
             not_done = set(futures)
@@ -534,13 +552,17 @@ def aggregate_parts(part_roots: list[Path], repo_id: str, root: Path) -> None:
     """Merges finished part (or shard) datasets, in the given order, into a new dataset at `root`."""
     from lerobot.datasets.aggregate import aggregate_datasets
 
-    aggregate_datasets(repo_ids=[repo_id] * len(part_roots), aggr_repo_id=repo_id, roots=list(part_roots), aggr_root=root)
+    aggregate_datasets(
+        repo_ids=[repo_id] * len(part_roots), aggr_repo_id=repo_id, roots=list(part_roots), aggr_root=root
+    )
 
 
 # ----------------------------------------------------------------------------- report
 
 
-def build_report(settings: EngineSettings, fingerprint: dict, parts: list[dict], reference: str | None, shard) -> dict:
+def build_report(
+    settings: EngineSettings, fingerprint: dict, parts: list[dict], reference: str | None, shard
+) -> dict:
     """The report: counts, skips grouped by reason, and the episode index -> clip mapping."""
     episodes, skipped = [], []
     for part in parts:
@@ -557,7 +579,12 @@ def build_report(settings: EngineSettings, fingerprint: dict, parts: list[dict],
         "created_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
         "settings": fingerprint,
         "geometry_from": reference,
-        "shard": {"index": settings.shard_index, "num_shards": settings.num_shards, "items": [lo, hi], "total_items": total},
+        "shard": {
+            "index": settings.shard_index,
+            "num_shards": settings.num_shards,
+            "items": [lo, hi],
+            "total_items": total,
+        },
         "counts": {
             "items": sum(len(p["episodes"]) + len(p["skipped"]) for p in parts),
             "converted": len(episodes),
@@ -588,7 +615,9 @@ def format_summary(report: dict) -> str:
 def _merge_comparable(fingerprint: dict) -> dict:
     """The settings shards must share; input folders may be mounted at other paths on other machines."""
     out = {k: v for k, v in fingerprint.items() if k not in ("shard_index", "repo_id")}
-    out["source"] = {k: v for k, v in fingerprint.get("source", {}).items() if not k.endswith(("_dir", "_file"))}
+    out["source"] = {
+        k: v for k, v in fingerprint.get("source", {}).items() if not k.endswith(("_dir", "_file"))
+    }
     return out
 
 
@@ -610,13 +639,15 @@ def merge_shards(shard_roots: list[Path], repo_id: str, root: Path, log=print) -
                 "rerun that shard's command until it completes"
             )
         reports.append(report)
-    reports_by_shard = sorted(zip(reports, shard_roots), key=lambda rs: rs[0]["shard"]["index"])
+    reports_by_shard = sorted(zip(reports, shard_roots, strict=True), key=lambda rs: rs[0]["shard"]["index"])
     base = _merge_comparable(reports_by_shard[0][0]["settings"])
     num_shards = reports_by_shard[0][0]["shard"]["num_shards"]
     indices = [r["shard"]["index"] for r, _ in reports_by_shard]
     if indices != list(range(num_shards)):
         missing = sorted(set(range(num_shards)) - set(indices))
-        raise ConversionError(f"shards {indices} given, expected 0..{num_shards - 1} once each (missing {missing})")
+        raise ConversionError(
+            f"shards {indices} given, expected 0..{num_shards - 1} once each (missing {missing})"
+        )
     for report, shard_root in reports_by_shard:
         other = _merge_comparable(report["settings"])
         if other != base:
@@ -626,9 +657,11 @@ def merge_shards(shard_roots: list[Path], repo_id: str, root: Path, log=print) -
     journal = Journal(work_dir / "journal.jsonl")
     if root.exists():
         existing = read_report(root)
-        if existing is not None and existing.get("status") == "complete" and existing.get("merged_from") == [
-            str(s) for _, s in reports_by_shard
-        ]:
+        if (
+            existing is not None
+            and existing.get("status") == "complete"
+            and existing.get("merged_from") == [str(s) for _, s in reports_by_shard]
+        ):
             log(f"{root} is already merged; nothing to do.")
             return existing
         if not journal.has("merge_started"):

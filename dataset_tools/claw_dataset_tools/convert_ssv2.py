@@ -15,7 +15,6 @@ claw-convert-ssv2 --merge_from='/data/shards/ssv2_train_*' --repo_id=local/ssv2_
 Rerunning the same command after a crash or kill resumes; see docs/convert-ssv2.md.
 """
 
-
 import logging
 import sys
 from dataclasses import dataclass

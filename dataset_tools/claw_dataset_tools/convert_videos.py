@@ -87,7 +87,9 @@ def convert_videos(cfg: ConvertVideosConfig) -> dict:
         extensions=extensions, extra_columns=cfg.extra_columns,
     )  # fmt: skip
     if not items:
-        raise ConversionError(f"no video with extension {'/'.join(extensions)} under --videos_dir={videos_dir}")
+        raise ConversionError(
+            f"no video with extension {'/'.join(extensions)} under --videos_dir={videos_dir}"
+        )
     settings = EngineSettings(
         tool="claw-convert-videos", repo_id=repo_id, root=root, camera_key=cfg.camera_key,
         size=output_size(cfg.resize, cfg.height, cfg.width), fps=cfg.fps, crop=cfg.crop,

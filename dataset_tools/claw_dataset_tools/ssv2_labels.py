@@ -14,7 +14,16 @@ import re
 from pathlib import Path
 from typing import Any
 
-from .conversion import BAD_ENTRY, DUPLICATE_ID, MISSING_LABEL, MISSING_VIDEO, UNSAFE_ID, ClipItem, ConversionError, sort_key
+from .conversion import (
+    BAD_ENTRY,
+    DUPLICATE_ID,
+    MISSING_LABEL,
+    MISSING_VIDEO,
+    UNSAFE_ID,
+    ClipItem,
+    ConversionError,
+    sort_key,
+)
 
 SPLITS = ("train", "validation", "test")
 CLASSES_FILE = "labels.json"
@@ -48,7 +57,9 @@ def _load_json(path: Path) -> Any:
     except UnicodeDecodeError as exc:
         raise ConversionError(f"{path}: not UTF-8 text ({exc}); the SSv2 label files are UTF-8 JSON") from exc
     except json.JSONDecodeError as exc:
-        raise ConversionError(f"{path}: not valid JSON ({exc}); re-extract it from the SSv2 labels archive") from exc
+        raise ConversionError(
+            f"{path}: not valid JSON ({exc}); re-extract it from the SSv2 labels archive"
+        ) from exc
 
 
 def load_classes(labels_dir: Path) -> dict[str, int]:
@@ -90,10 +101,14 @@ def build_ssv2_items(
     if split not in SPLITS:
         raise ConversionError(f"--split={split!r} must be one of {', '.join(SPLITS)}")
     if not videos_dir.is_dir():
-        raise ConversionError(f"--videos_dir={videos_dir} is not a folder (it should hold the <id>.{video_ext} clips)")
+        raise ConversionError(
+            f"--videos_dir={videos_dir} is not a folder (it should hold the <id>.{video_ext} clips)"
+        )
     path = split_file(labels_dir, split)
     if not path.is_file():
-        raise ConversionError(f"{path} not found: --labels_dir must hold the SSv2 label files of --split={split}")
+        raise ConversionError(
+            f"{path} not found: --labels_dir must hold the SSv2 label files of --split={split}"
+        )
     entries = load_split_entries(path)
     classes = load_classes(labels_dir) if (labels_dir / CLASSES_FILE).is_file() else None
     if classes is None and split != "test":
@@ -105,9 +120,17 @@ def build_ssv2_items(
     unknown_templates: dict[str, int] = {}
     for k, entry in enumerate(entries):
         where = f"{path.name} entry {k}"
-        if not isinstance(entry, dict) or not isinstance(entry.get("id"), (str, int)) or isinstance(entry.get("id"), bool):
-            detail = f"{where}: expected an object with an 'id', got {json.dumps(entry, ensure_ascii=False)[:80]}"
-            items.append(ClipItem(f"~{path.name}#{k:07d}", None, "", skip_reason=BAD_ENTRY, skip_detail=detail))
+        if (
+            not isinstance(entry, dict)
+            or not isinstance(entry.get("id"), (str, int))
+            or isinstance(entry.get("id"), bool)
+        ):
+            detail = (
+                f"{where}: expected an object with an 'id', got {json.dumps(entry, ensure_ascii=False)[:80]}"
+            )
+            items.append(
+                ClipItem(f"~{path.name}#{k:07d}", None, "", skip_reason=BAD_ENTRY, skip_detail=detail)
+            )
             continue
         clip_id = str(entry["id"])
         if not is_plain_id(clip_id):
@@ -115,7 +138,15 @@ def build_ssv2_items(
             items.append(ClipItem(clip_id, None, "", skip_reason=UNSAFE_ID, skip_detail=detail))
             continue
         if clip_id in seen:
-            items.append(ClipItem(clip_id, None, "", skip_reason=DUPLICATE_ID, skip_detail=f"{where}: id {clip_id} listed twice"))
+            items.append(
+                ClipItem(
+                    clip_id,
+                    None,
+                    "",
+                    skip_reason=DUPLICATE_ID,
+                    skip_detail=f"{where}: id {clip_id} listed twice",
+                )
+            )
             continue
         seen.add(clip_id)
         class_index = -1
@@ -147,7 +178,9 @@ def build_ssv2_items(
     for other in SPLITS:
         other_path = split_file(labels_dir, other)
         if other != split and other_path.is_file():
-            other_ids.update(str(e["id"]) for e in load_split_entries(other_path) if isinstance(e, dict) and "id" in e)
+            other_ids.update(
+                str(e["id"]) for e in load_split_entries(other_path) if isinstance(e, dict) and "id" in e
+            )
     other_split_videos = 0
     for stem, video in videos.items():
         if stem in seen:

@@ -45,7 +45,9 @@ def load_metadata_file(path: Path) -> dict[str, dict]:
     if path.suffix.lower() == ".csv":
         reader = csv.DictReader(text.splitlines())
         if reader.fieldnames is None or "path" not in reader.fieldnames:
-            raise ConversionError(f"{path}: unknown CSV shape: the header must have a 'path' column (and task, embodiment)")
+            raise ConversionError(
+                f"{path}: unknown CSV shape: the header must have a 'path' column (and task, embodiment)"
+            )
         for row in reader:
             table[row["path"]] = {k: v for k, v in row.items() if k in ("task", "embodiment") and v}
     elif path.suffix.lower() == ".json":
@@ -54,14 +56,18 @@ def load_metadata_file(path: Path) -> dict[str, dict]:
         except json.JSONDecodeError as exc:
             raise ConversionError(f"{path}: not valid JSON ({exc})") from exc
         if not isinstance(data, dict):
-            raise ConversionError(f"{path}: unknown JSON shape: expected an object {{path: task or {{task, embodiment}}}}")
+            raise ConversionError(
+                f"{path}: unknown JSON shape: expected an object {{path: task or {{task, embodiment}}}}"
+            )
         for key, value in data.items():
             if isinstance(value, str):
                 table[key] = {"task": value}
             elif isinstance(value, dict):
                 table[key] = {k: v for k, v in value.items() if k in ("task", "embodiment")}
             else:
-                raise ConversionError(f"{path}: entry {key!r}: expected a task string or an object, got {type(value).__name__}")
+                raise ConversionError(
+                    f"{path}: entry {key!r}: expected a task string or an object, got {type(value).__name__}"
+                )
     else:
         raise ConversionError(f"--metadata_file={path}: use a .csv or .json file")
     for key, entry in table.items():
@@ -106,7 +112,15 @@ def build_video_items(
             try:
                 text = " ".join(sidecar.read_text(encoding="utf-8").split())
             except (UnicodeDecodeError, OSError) as exc:
-                items.append(ClipItem(key, str(video), "", skip_reason=BAD_SIDECAR, skip_detail=f"{sidecar}: unreadable ({exc})"))
+                items.append(
+                    ClipItem(
+                        key,
+                        str(video),
+                        "",
+                        skip_reason=BAD_SIDECAR,
+                        skip_detail=f"{sidecar}: unreadable ({exc})",
+                    )
+                )
                 continue
             if text:
                 entry["task"] = text
@@ -124,16 +138,36 @@ def build_video_items(
         if key in found:
             continue
         if not _is_safe_relative(key):
-            items.append(ClipItem(key, None, "", skip_reason=UNSAFE_ID, skip_detail=f"{metadata_file}: path {key!r} leaves --videos_dir"))
+            items.append(
+                ClipItem(
+                    key,
+                    None,
+                    "",
+                    skip_reason=UNSAFE_ID,
+                    skip_detail=f"{metadata_file}: path {key!r} leaves --videos_dir",
+                )
+            )
         elif (videos_dir / key).is_file():
             detail = f"{metadata_file}: {key} has an extension outside --extensions"
             items.append(ClipItem(key, None, "", skip_reason=BAD_ENTRY, skip_detail=detail))
         else:
-            items.append(ClipItem(key, None, "", skip_reason=MISSING_VIDEO, skip_detail=f"{metadata_file}: no video {videos_dir / key}"))
+            items.append(
+                ClipItem(
+                    key,
+                    None,
+                    "",
+                    skip_reason=MISSING_VIDEO,
+                    skip_detail=f"{metadata_file}: no video {videos_dir / key}",
+                )
+            )
     items.sort(key=lambda it: sort_key(it.key))
     embodiments: dict[str, int] = {}
     for it in items:
         if it.skip_reason is None:
             tag = it.columns.get(EMBODIMENT_COLUMN) or it.task.rsplit("[", 1)[-1].rstrip("]")
             embodiments[tag] = embodiments.get(tag, 0) + 1
-    return items, {"sidecar_tasks": sidecars, "metadata_entries": len(table), "embodiments": embodiments}
+    return items, {
+        "sidecar_tasks": sidecars,
+        "metadata_entries": len(table),
+        "embodiments_listed": embodiments,
+    }

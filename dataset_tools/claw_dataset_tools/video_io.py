@@ -93,14 +93,14 @@ def resample_indices(times_s: np.ndarray, target_fps: float) -> np.ndarray:
     """Source frame index shown at each output tick k / target_fps (sample and hold).
 
     `times_s` are the decoded frames' presentation times relative to the first frame, sorted.
-    The output covers the clip's span: one tick per 1/target_fps up to the last frame's end.
+    The output has one tick per 1/target_fps inside the clip's span [0, last frame's end).
     """
     n = len(times_s)
     if n < 2:
         return np.arange(n)
     step = float(np.median(np.diff(times_s)))
     span = float(times_s[-1]) + (step if step > 0 else 0.0)
-    num_out = max(1, int(round(span * target_fps)))
+    num_out = max(1, int(np.ceil(span * target_fps - 1e-6)))
     ticks = np.arange(num_out) / target_fps
     idx = np.searchsorted(times_s, ticks + 1e-6, side="right") - 1
     return np.clip(idx, 0, n - 1)
@@ -182,7 +182,9 @@ def decode_clip(
                 if frame.pts is not None and frame.time_base is not None:
                     times.append(float(Fraction(frame.pts) * frame.time_base))
         except (av.error.FFmpegError, OSError, ValueError) as exc:
-            raise ClipError(UNDECODABLE, f"{path}: decoding failed after {len(frames)} frames: {exc}") from exc
+            raise ClipError(
+                UNDECODABLE, f"{path}: decoding failed after {len(frames)} frames: {exc}"
+            ) from exc
     finally:
         container.close()
 
