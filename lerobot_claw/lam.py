@@ -53,7 +53,8 @@ class LatentActionModel(nn.Module):
         b = o_prev.shape[0]
         frames = torch.stack([o_prev, o_next], dim=1)  # (B, 2, C, H, W)
         x = self.patch_embed(patchify(frames, self.patch_size))  # (B, 2, N, D)
-        x = x + self.pos_spatial + self.pos_temporal
+        # Cast the fp32 embeddings to the activation dtype so the residual stream stays bf16 under autocast.
+        x = x + (self.pos_spatial + self.pos_temporal).to(x.dtype)
         x = x.flatten(1, 2)  # (B, 2N, D)
         x = torch.cat([self.action_token.expand(b, -1, -1).to(x.dtype), x], dim=1)  # (B, 1 + 2N, D)
         for block in self.blocks:

@@ -7,10 +7,14 @@ code picks the fused CPU/GPU attention kernels and runs unchanged under bf16 aut
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
+
+
+AttendFn = Callable[[Tensor, Tensor, Tensor], Tensor]
 
 
 class Attention(nn.Module):
@@ -24,11 +28,15 @@ class Attention(nn.Module):
         self.qkv = nn.Linear(dim, 3 * dim)
         self.proj = nn.Linear(dim, dim)
 
-    def forward(self, x: Tensor, mask: Tensor | None = None) -> Tensor:
+    def forward(self, x: Tensor, mask: Tensor | None = None, attend: AttendFn | None = None) -> Tensor:
+        """`attend(q, k, v)` replaces masked dense attention (the U-ViT's block-sparse path)."""
         b, n, d = x.shape
         qkv = self.qkv(x).view(b, n, 3, self.heads, d // self.heads).permute(2, 0, 3, 1, 4)
         q, k, v = qkv.unbind(0)  # each (B, heads, L, head_dim)
-        y = F.scaled_dot_product_attention(q, k, v, attn_mask=mask)
+        if attend is not None:
+            y = attend(q, k, v)
+        else:
+            y = F.scaled_dot_product_attention(q, k, v, attn_mask=mask)
         return self.proj(y.transpose(1, 2).reshape(b, n, d))
 
 
@@ -53,12 +61,14 @@ class Block(nn.Module):
         self.norm2 = nn.LayerNorm(dim)
         self.mlp = Mlp(dim, int(dim * mlp_ratio))
 
-    def forward(self, x: Tensor, mask: Tensor | None = None, skip: Tensor | None = None) -> Tensor:
+    def forward(
+        self, x: Tensor, mask: Tensor | None = None, skip: Tensor | None = None, attend: AttendFn | None = None
+    ) -> Tensor:
         if self.skip_linear is not None:
             if skip is None:
                 raise ValueError("this block was built with a long skip; pass the matching in-block output")
             x = self.skip_linear(torch.cat([x, skip], dim=-1))
-        x = x + self.attn(self.norm1(x), mask)
+        x = x + self.attn(self.norm1(x), mask, attend)
         return x + self.mlp(self.norm2(x))
 
 

@@ -21,6 +21,7 @@ embedding) reaches the other tokens and the pass is cheaper.
 from __future__ import annotations
 
 import torch
+import torch.nn.functional as F
 from torch import Tensor, nn
 
 from .transformer import Block, check_image_geometry, init_weights, patchify, timestep_embedding, unpatchify
@@ -53,6 +54,44 @@ def structured_causal_mask(
     return mask.to(device) if device is not None else mask
 
 
+class FrameBlockAttention:
+    """Exact block-sparse form of the structured causal mask, for SDPA.
+
+    The sequence is a prefix [t, z_1..z_c, (o_i)] of P tokens followed by c frames of N noisy tokens.
+    Prefix rows only ever attend to the prefix, and frame j's rows attend to the prefix (actions
+    masked to ≤ j) plus their own N tokens. So instead of one (L, L) mask over L = P + cN tokens, we
+    run the prefix as a (P, P)-masked attention and the frames as a batch of c attentions over
+    P + N keys each: the same softmax over the same allowed keys, in about a third of the FLOPs.
+    """
+
+    def __init__(self, num_actions: int, num_patches: int, with_cond: bool, device: torch.device):
+        full = structured_causal_mask(num_actions, num_patches, with_cond, device)
+        self.c, self.n = num_actions, num_patches
+        self.p = 1 + num_actions + (num_patches if with_cond else 0)
+        self.prefix_mask = full[: self.p, : self.p].contiguous()  # (P, P)
+        # Row of the first token of each frame restricted to [prefix, own frame]: (c, 1, 1, P + N).
+        rows = full[self.p :: num_patches, : self.p]  # (c, P)
+        own = torch.ones(num_actions, num_patches, dtype=torch.bool, device=device)
+        self.frame_mask = torch.cat([rows, own], dim=1)[:, None, None, :]
+
+    def __call__(self, q: Tensor, k: Tensor, v: Tensor) -> Tensor:
+        b, h, _, d = q.shape
+        p, c, n = self.p, self.c, self.n
+        out_prefix = F.scaled_dot_product_attention(q[:, :, :p], k[:, :, :p], v[:, :, :p], attn_mask=self.prefix_mask)
+
+        def frames(x: Tensor) -> Tensor:  # (B, H, cN, D) -> (B*c, H, N, D)
+            return x[:, :, p:].reshape(b, h, c, n, d).transpose(1, 2).reshape(b * c, h, n, d)
+
+        def with_prefix(x: Tensor) -> Tensor:  # keys/values of frame j: [prefix, own frame] (B*c, H, P+N, D)
+            prefix = x[:, None, :, :p].expand(b, c, h, p, d).reshape(b * c, h, p, d)
+            return torch.cat([prefix, frames(x)], dim=2)
+
+        mask = self.frame_mask.repeat(b, 1, 1, 1)  # (B*c, 1, 1, P+N)
+        out = F.scaled_dot_product_attention(frames(q), with_prefix(k), with_prefix(v), attn_mask=mask)
+        out = out.reshape(b, c, h, n, d).transpose(1, 2).reshape(b, h, c * n, d)
+        return torch.cat([out_prefix, out], dim=2)  # (B, H, L, D)
+
+
 class UViT(nn.Module):
     def __init__(
         self,
@@ -66,8 +105,15 @@ class UViT(nn.Module):
         latent_dim: int = 32,
         max_actions: int = 4,
         final_conv: bool = True,
+        attention: str = "structured",
     ):
+        """`attention="structured"` runs the mask as block-sparse SDPA calls (FrameBlockAttention);
+        "dense" runs one SDPA over the full sequence with `structured_causal_mask`. Same function,
+        the first is ~3x cheaper in attention FLOPs."""
         super().__init__()
+        if attention not in ("structured", "dense"):
+            raise ValueError(f"attention must be 'structured' or 'dense', got {attention!r}")
+        self.attention = attention
         check_image_geometry(image_size, patch_size)
         if depth < 2 or depth % 2:
             raise ValueError(f"U-ViT depth must be an even number >= 2 (in/out halves), got {depth}")
@@ -90,16 +136,23 @@ class UViT(nn.Module):
         self.apply(init_weights)
         for p in (self.pos_action, self.pos_spatial, self.pos_frame):
             nn.init.trunc_normal_(p, std=0.02)
-        self._masks: dict[tuple, Tensor] = {}
+        self._masks: dict[tuple, Tensor | FrameBlockAttention] = {}
 
     @property
     def num_skips(self) -> int:
         return len(self.out_blocks)
 
     def mask(self, num_actions: int, with_cond: bool, device: torch.device) -> Tensor:
-        key = (num_actions, with_cond, str(device))
+        """The dense (L, L) boolean mask, cached per (c, with_cond, device)."""
+        key = ("dense", num_actions, with_cond, str(device))
         if key not in self._masks:
             self._masks[key] = structured_causal_mask(num_actions, self.num_patches, with_cond, device)
+        return self._masks[key]
+
+    def block_attention(self, num_actions: int, with_cond: bool, device: torch.device) -> FrameBlockAttention:
+        key = ("structured", num_actions, with_cond, str(device))
+        if key not in self._masks:
+            self._masks[key] = FrameBlockAttention(num_actions, self.num_patches, with_cond, device)
         return self._masks[key]
 
     def _check(self, x_t: Tensor, t: Tensor, z: Tensor, cond: Tensor | None) -> None:
@@ -124,25 +177,29 @@ class UViT(nn.Module):
         b, c = x_t.shape[:2]
         n = self.num_patches
         time_tok = self.time_embed(timestep_embedding(t, self.dim).to(x_t.dtype))[:, None]  # (B, 1, D)
-        act_tok = self.action_embed(z.to(x_t.dtype)) + self.pos_action[:, :c]  # (B, c, D)
         noisy = self.patch_embed(patchify(x_t, self.patch_size))  # (B, c, N, D)
-        noisy = (noisy + self.pos_spatial + self.pos_frame[:, 1 : c + 1]).flatten(1, 2)  # (B, cN, D)
+        # Under autocast the projections return bf16 while the embeddings are fp32: cast the
+        # embeddings, so the residual stream is one dtype and no block upcasts.
+        dtype = noisy.dtype
+        act_tok = self.action_embed(z.to(x_t.dtype)) + self.pos_action[:, :c].to(dtype)  # (B, c, D)
+        noisy = (noisy + (self.pos_spatial + self.pos_frame[:, 1 : c + 1]).to(dtype)).flatten(1, 2)  # (B, cN, D)
         parts = [time_tok, act_tok]
         if cond is not None:
-            cond_tok = self.patch_embed(patchify(cond, self.patch_size)) + self.pos_spatial[:, 0] + self.pos_frame[:, 0]
-            parts.append(cond_tok)  # (B, N, D)
+            cond_tok = self.patch_embed(patchify(cond, self.patch_size))
+            parts.append(cond_tok + (self.pos_spatial[:, 0] + self.pos_frame[:, 0]).to(dtype))  # (B, N, D)
         parts.append(noisy)
-        # Under autocast the projections return bf16 while the embeddings are fp32; keep one dtype.
-        dtype = noisy.dtype
         x = torch.cat([p.to(dtype) for p in parts], dim=1)  # (B, L, D)
-        mask = self.mask(c, cond is not None, x.device)
+        if self.attention == "dense":
+            mask, attend = self.mask(c, cond is not None, x.device), None
+        else:
+            mask, attend = None, self.block_attention(c, cond is not None, x.device)
         skips = []
         for block in self.in_blocks:
-            x = block(x, mask)
+            x = block(x, mask, attend=attend)
             skips.append(x)
-        x = self.mid_block(x, mask)
+        x = self.mid_block(x, mask, attend=attend)
         for block in self.out_blocks:
-            x = block(x, mask, skips.pop())
+            x = block(x, mask, skips.pop(), attend=attend)
         x = self.decoder_pred(self.norm(x[:, -c * n :]))  # (B, cN, p*p*C)
         frames = unpatchify(x.view(b, c, n, -1), self.patch_size, self.in_channels, self.image_size, self.image_size)
         out = self.final_layer(frames.flatten(0, 1))  # conv mixes pixels within a frame only

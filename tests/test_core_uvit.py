@@ -106,3 +106,24 @@ def test_shapes_dtype_and_bad_inputs():
         model(torch.randn(1, 2, 3, 16, 16), torch.rand(1), torch.randn(1, 2, 6), None)
     with pytest.raises(ValueError, match="divisible"):
         UViT(image_size=10, patch_size=4)
+
+
+@pytest.mark.parametrize("with_cond", [True, False])
+def test_block_sparse_attention_equals_dense_masked_attention(with_cond):
+    fast = tiny_uvit()
+    dense = tiny_uvit(attention="dense")
+    dense.load_state_dict(fast.state_dict())
+    for c in (1, 3, 4):
+        x, t, z, cond = inputs(c=c)
+        cond = cond if with_cond else None
+        torch.testing.assert_close(fast(x, t, z, cond), dense(x, t, z, cond), atol=1e-5, rtol=1e-5)
+
+
+def test_dense_path_also_keeps_the_mask_property():
+    model = tiny_uvit(attention="dense")
+    x, t, z, cond = inputs()
+    base = model(x, t, z, cond)
+    z2, x2 = z.clone(), x.clone()
+    z2[:, 2:] += 5.0
+    x2[:, 2:] *= -3.0
+    assert torch.equal(model(x2, t, z2, cond)[:, :2], base[:, :2])
