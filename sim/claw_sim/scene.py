@@ -228,6 +228,9 @@ def build_scene(
     getattr(visual, "global").offheight = max(image_size, 64)
     visual.quality.shadowsize = 0 if fast else 4096
     visual.quality.offsamples = 0 if fast else 4
+    if fast:  # coarser tessellation of capsules/cylinders: invisible at 64 px
+        visual.quality.numslices = 14
+        visual.quality.numstacks = 6
     visual.headlight.ambient = (0.35, 0.35, 0.35)
     visual.headlight.diffuse = (0.55, 0.55, 0.55)
     visual.headlight.specular = (0.0, 0.0, 0.0)
