@@ -125,6 +125,27 @@ def test_unknown_image_key_and_too_long_stride_fail_in_make_policy(block_world_d
     assert policy.image_key == CAM
 
 
+def test_real_batch_through_processor_and_forward(block_world_with_actions):
+    """A dataset with state and actions: the delta indices give clips, the extra columns are ignored."""
+    from lerobot.datasets.factory import resolve_delta_timestamps
+
+    repo_id, root = block_world_with_actions
+    meta = LeRobotDatasetMetadata(repo_id, root=root)
+    cfg = ClawConfig(**TINY, frame_stride=2, diagnostics_freq=0)
+    policy = make_policy(cfg, ds_meta=meta)
+    assert set(cfg.output_features) == {"action"} and cfg.image_key == CAM
+    dataset = LeRobotDataset(repo_id, root=root, delta_timestamps=resolve_delta_timestamps(cfg, meta), video_backend="pyav")
+    item = dataset[0]
+    assert item[CAM].shape == (5, 3, 64, 64)
+    # Frames 0, 2, 4, 6, 8 of episode 0 (frame_stride=2).
+    assert torch.allclose(item[CAM][1], dataset[2][CAM][0], atol=1e-6)
+    pre, _ = make_pre_post_processors(cfg, dataset_stats=meta.stats)
+    batch = pre(torch.utils.data.default_collate([dataset[i] for i in (0, 5, 10)]))
+    assert batch[CAM].shape == (3, 5, 3, 16, 16) and 0.0 <= float(batch[CAM].min()) <= float(batch[CAM].max()) <= 1.0
+    loss, logs = policy.forward(batch)
+    assert torch.isfinite(loss) and logs["valid_fraction"] == 1.0
+
+
 def test_forward_logs_losses_delta_and_meters():
     policy = ClawPolicy(tiny_config(diagnostics_num_steps=2))
     loss, logs = policy.forward(clip_batch())
