@@ -58,8 +58,8 @@ def look_at_xyaxes(pos, target, up=(0.0, 0.0, 1.0)) -> tuple[float, ...]:
     return tuple(float(v) for v in (*x, *y))
 
 
-FRONT_CAMERA_POS = (1.12, 0.0, 0.78)
-FRONT_CAMERA_TARGET = (0.3, 0.0, 0.1)
+FRONT_CAMERA_POS = (1.2, 0.0, 0.72)
+FRONT_CAMERA_TARGET = (0.3, 0.0, 0.16)
 
 
 def _add_table(world: mjcf.Element) -> None:
@@ -240,7 +240,7 @@ def build_scene(
     world.add("light", name="sun", pos=(0.6, 0.0, 1.5), dir=(-0.2, 0.0, -1.0), directional=True, castshadow=not fast,
               diffuse=(0.45, 0.45, 0.45))
     world.add("camera", name="front", pos=FRONT_CAMERA_POS, xyaxes=look_at_xyaxes(FRONT_CAMERA_POS, FRONT_CAMERA_TARGET),
-              fovy=45)
+              fovy=48)
     _add_table(world)
     _add_target(world)
     _add_duck(world)
