@@ -136,10 +136,17 @@ class _Operator:
                 return
 
     def _place_cup(self, where_fn):
-        """Carries the held cup above `where_fn()` (xy, re-read on arrival), lowers it and lets go."""
-        xy = where_fn()
+        """Carries the held cup above `where_fn()` (xy), lowers it and lets go. Aims the cup, not the
+        gripper: a knob grasped off-centre leaves the cup hanging off the gripper's axis."""
+
+        def aim() -> np.ndarray:
+            return np.asarray(where_fn()) - (self.env.cup_pos[:2] - self.env.ee_pos[:2])
+
+        xy = aim()
         yield Waypoint(np.array([xy[0], xy[1], CARRY_Z]) + self.offset(), CLOSED, tol=0.015, speed=0.6)
-        xy = where_fn()
+        xy = aim()
+        yield Waypoint(np.array([xy[0], xy[1], CARRY_Z]), CLOSED, tol=0.006, speed=0.6)
+        xy = aim()
         yield Waypoint(np.array([xy[0], xy[1], CARRY_Z]), CLOSED, tol=0.006, speed=0.6)
         yield Waypoint(np.array([xy[0], xy[1], KNOB_CENTER_Z + 0.01]), CLOSED, tol=0.01, speed=0.6)
         yield Waypoint(np.array([xy[0], xy[1], KNOB_CENTER_Z + 0.004]), OPEN, tol=0.02, hold=5)
