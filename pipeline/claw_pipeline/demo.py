@@ -59,7 +59,7 @@ class DemoConfig:
     pretrain_steps: int | None = None
     finetune_steps: int | None = None
     scratch_steps: int | None = None
-    # Stages run at once when their inputs are ready (null = the preset's: 2 for quick, else 1).
+    # Stages run at once when their inputs are ready (null = the preset's: 2 for cpu/quick, 1 for gpu).
     jobs: int | None = None
     # Seed of every lerobot-train run.
     seed: int = 1000
@@ -153,7 +153,8 @@ class Pipeline:
                        before=lambda: _same_robot_type([r for _, r in self.play.values()], "claw_tabletop_play")))
         s.append(Stage("train_claw", f"train claw ({p.claw_steps} steps)", self.claw_run,
                        self._train(self.claw_run, self.merged, p.claw_steps, p.claw_batch_size,
-                                   ["--policy.type=claw", *p.claw_args]),
+                                   ["--policy.type=claw", *p.claw_args,
+                                    f"--policy.adversarial_steps={p.claw_steps}"]),  # δ reaches its cap at the end
                        check=_ckpt_check(self.claw_run), deps=("merge_play",)))
         claw_ckpt = self.claw_run / CKPT
         s.append(Stage("diagnose_claw", "claw-diagnose (ΔPSNR, leakage, latent spread)", self.diagnostics,

@@ -156,18 +156,12 @@ def write_views(cfg: VizConfig) -> Path:
 
 
 def _database_stride(data, policy) -> int:
-    """Stride of the latents: the relabel's recorded stride, else the claw checkpoint's, else 1."""
-    import json
+    """Stride of the latents: claw-relabel's record (meta/claw_relabel.json), else the checkpoint's, else 1."""
+    from claw_pipeline.views.common import claw_stride, relabel_info
 
-    info = json.loads((Path(data.root) / "meta" / "info.json").read_text())
-    for key in ("claw_frame_stride", "frame_stride"):
-        if isinstance(info.get(key), int):
-            return info[key]
-    claw = info.get("claw") or info.get("claw_relabel") or {}
-    if isinstance(claw, dict) and isinstance(claw.get("frame_stride"), int):
-        return claw["frame_stride"]
-    from claw_pipeline.views.common import claw_stride
-
+    info = relabel_info(data.root)
+    if info and isinstance(info.get("frame_stride"), int):
+        return info["frame_stride"]
     return claw_stride(policy) if policy is not None else 1
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -89,6 +90,12 @@ class DatasetView:
     def task(self, ep: int) -> str:
         first, _ = self.ranges[ep]
         return str(self.ds[int(first)].get("task", ""))
+
+
+def relabel_info(root: str | Path) -> dict | None:
+    """What claw-relabel recorded about a relabelled dataset (stride, latent key, LAM), or None."""
+    path = Path(root) / "meta" / "claw_relabel.json"
+    return json.loads(path.read_text()) if path.is_file() else None
 
 
 def load_claw(path: str | Path, device: str = "cpu"):

@@ -64,7 +64,7 @@ def log_policy(rec, episode: dict, task: str, policy_path: str | Path, root: str
     actions, rewards = episode["actions"], episode["rewards"]
     rec.log(f"{root}/info", rr.TextDocument(
         f"policy {policy_path}\ntask {task}: {len(actions)} steps, success {episode['success']}, "
-        f"progress (max reward) {float(rewards.max()) if len(rewards) else 0.0:.2f}"), static=True)
+        f"progress (sum of stage rewards) {float(rewards.sum()):.2f}"), static=True)
     rec.log(f"{root}/action", rr.SeriesLines(names=[f"a{i}" for i in range(actions.shape[-1])]), static=True)
     for t, img in enumerate(episode["frames"]):
         rec.set_time("env_step", sequence=t)

@@ -18,6 +18,7 @@ from claw_pipeline.views.common import (
     claw_image_size,
     claw_stride,
     psnr_uint8,
+    relabel_info,
     resize_frames,
     to_uint8_hwc,
 )
@@ -29,12 +30,17 @@ def _latent_names(rec: rr.RecordingStream, entity: str, dim: int, prefix: str = 
 
 def dataset_latents(data: DatasetView, ep: int | None = None) -> np.ndarray | None:
     """The latent-action column of a relabelled dataset, or None when the dataset has none."""
-    if not data.has(LATENT_KEY):
+    info = relabel_info(data.root)
+    key = info.get("latent_key", LATENT_KEY) if info else LATENT_KEY
+    if not data.has(key):
         return None
-    z = data.column(LATENT_KEY, ep)
-    # A robot dataset's `action` is not a latent: relabelled latents are unit-norm (architecture.md).
-    norms = np.linalg.norm(z, axis=-1)
-    return z if z.ndim == 2 and np.allclose(norms, 1.0, atol=1e-3) else None
+    z = data.column(key, ep)
+    if info is None:
+        # Not written by claw-relabel: accept the column only if it looks like latents (unit norm,
+        # architecture.md) — a robot dataset's `action` is not one.
+        if z.ndim != 2 or not np.allclose(np.linalg.norm(z, axis=-1), 1.0, atol=1e-3):
+            return None
+    return z
 
 
 def model_latents(policy, frames: torch.Tensor, device: str) -> torch.Tensor:
@@ -67,7 +73,8 @@ def log_episode(rec, data: DatasetView, ep: int, policy=None, device: str = "cpu
                 z_model = torch.cat([policy.encode_latent_actions(p[None].to(device))[0].cpu() for p in pairs])
         z = z_model.numpy()
         source = f"computed with the claw checkpoint (stride {stride})"
-    original = data.column(ORIGINAL_ACTION_KEY, ep) if data.has(ORIGINAL_ACTION_KEY) else None
+    orig_key = (relabel_info(data.root) or {}).get("original_action_key") or ORIGINAL_ACTION_KEY
+    original = data.column(orig_key, ep) if data.has(orig_key) else None
     if original is None and z is None and data.has(LATENT_KEY):
         original = data.column(LATENT_KEY, ep)  # a robot dataset: its real actions
     rec.log(f"{root}/info", rr.TextDocument(

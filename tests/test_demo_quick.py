@@ -1,0 +1,69 @@
+"""`claw-demo --quick` end to end (every real command, tiny sizes), then resume behaviour."""
+
+from __future__ import annotations
+
+import json
+import math
+import re
+
+import pytest
+
+from claw_pipeline.presets import TASKS, get_preset
+from claw_pipeline.rrd import read_rrd
+from conftest import run_cli
+
+
+@pytest.fixture(scope="module")
+def quick_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("demo") / "quick"
+    proc = run_cli(["claw-demo", "--quick=true", f"--output_dir={out}"], timeout=1200)
+    return out, proc
+
+
+@pytest.mark.slow
+def test_quick_demo_writes_a_full_report(quick_run):
+    out, proc = quick_run
+    report = json.loads((out / "report.json").read_text())
+    md = (out / "report.md").read_text()
+    trials = get_preset("quick").eval_episodes
+    for row in ("scratch", "claw_act"):
+        for task in TASKS:
+            cell = report["table3"][row][task]
+            # Measured: one score per lerobot-eval trial, each a valid stage count.
+            assert cell["n"] == trials and len(cell["scores"]) == trials
+            assert all(0 <= s <= (3 if task == "push_and_cover_duck" else 1) for s in cell["scores"])
+            assert math.isfinite(cell["mean"]) and math.isfinite(cell["std"])
+            eval_info = json.loads((out / "eval" / f"{row}_{task}" / "eval_info.json").read_text())
+            assert cell["scores"] == eval_info["per_task"][0]["metrics"]["sum_rewards"]
+    table = md.split("## Table 3")[1].split("##")[0]
+    assert "| Push | Cover | Push-Cover |" in table and table.count(f"n={trials})") == 6
+    for key in ("delta_psnr", "leakage_psnr", "latent_effective_rank"):
+        assert key in report["diagnostics"], f"claw-diagnose figure {key} missing: {report['diagnostics']}"
+    assert all(st["status"] == "ran" and st["wall_s"] > 0 for st in report["stages"])
+    assert len(report["stages"]) == 23
+    for path in report["paths"].values():
+        assert (out / path).exists() or __import__("pathlib").Path(path).exists(), path
+    assert "# claw-demo report" in proc.stdout  # printed at the end too
+    rec = read_rrd(report["paths"]["rerun recording"])
+    for view in ("episode", "imagination", "transfer", "retrieval", "policy"):
+        assert any(e.startswith(f"/{view}/") for e in rec), f"view {view} missing from the demo's recording"
+
+
+@pytest.mark.slow
+def test_quick_demo_resumes(quick_run):
+    out, _ = quick_run
+    first = json.loads((out / "report.json").read_text())
+    again = run_cli(["claw-demo", "--quick=true", f"--output_dir={out}"], timeout=300)
+    report = json.loads((out / "report.json").read_text())
+    assert all(st["status"] == "skipped" for st in report["stages"])
+    assert len(re.findall(r"\] .* \.\.\. skipped", again.stdout)) == 23
+    assert report["table3"] == first["table3"]
+    # An interrupted stage: no marker, a half-written output. Only it is redone.
+    (out / ".stages" / "eval_claw_act_cover_duck.json").unlink()
+    stale = out / "eval" / "claw_act_cover_duck"
+    (stale / "eval_info.json").write_text("{half written")
+    run_cli(["claw-demo", "--quick=true", f"--output_dir={out}"], timeout=600)
+    report = json.loads((out / "report.json").read_text())
+    ran = [st["name"] for st in report["stages"] if st["status"] == "ran"]
+    assert ran == ["eval_claw_act_cover_duck"]
+    assert json.loads((stale / "eval_info.json").read_text())["per_task"]
