@@ -107,6 +107,7 @@ class EngineSettings:
             "clips_per_part": self.clips_per_part,
             "frame_count_tolerance": self.frame_count_tolerance,
             "vcodec": self.vcodec,
+            "robot_type": self.robot_type,
             "shard_index": self.shard_index,
             "num_shards": self.num_shards,
         }
@@ -200,6 +201,7 @@ def convert_part(part_index: int, items: list[ClipItem], part_root: str, spec: P
     in the dataset. A part where every clip was skipped leaves no folder behind.
     """
     global _episode_count
+    started = time.perf_counter()
     root = Path(part_root)
     if root.exists():
         shutil.rmtree(root)
@@ -256,7 +258,8 @@ def convert_part(part_index: int, items: list[ClipItem], part_root: str, spec: P
         _report_progress()
     if dataset is not None:
         dataset.finalize()
-    return {"kind": "part", "part": part_index, "episodes": episodes, "skipped": skipped}
+    seconds = round(time.perf_counter() - started, 3)
+    return {"kind": "part", "part": part_index, "episodes": episodes, "skipped": skipped, "seconds": seconds}
 
 
 def _create_dataset(root: Path, features: dict, spec: PartSpec):
@@ -515,7 +518,13 @@ def run_conversion(all_items: list[ClipItem], settings: EngineSettings, log=prin
     parts = journal.parts()
     ordered = [parts[i] for i in range(num_parts)]
     report = build_report(settings, fingerprint, ordered, reference, shard=(lo, hi, len(all_items)))
-    report["timing"] = {"convert_seconds_this_run": round(convert_seconds, 3), "parts_this_run": len(pending)}
+    report["timing"] = {
+        "convert_seconds_this_run": round(convert_seconds, 3),
+        "parts_this_run": len(pending),
+        # Time inside part writers, summed over parts (all runs): clips / busy_seconds is the
+        # per-worker throughput without process start-up, the figure to extrapolate from.
+        "busy_seconds": round(sum(p.get("seconds", 0.0) for p in ordered), 3),
+    }
     with_episodes = [i for i in range(num_parts) if parts[i]["episodes"]]
     if not with_episodes:
         report["status"] = "empty"

@@ -57,6 +57,8 @@ class ConvertVideosConfig:
     # Write the per-frame string columns `embodiment` and `source_video`; false: image-only dataset
     # (mergeable with claw-sim-record play data) with the embodiment appended to the task as " [tag]".
     extra_columns: bool = True
+    # robot_type in meta/info.json (aggregate_datasets merges only datasets with the same one).
+    robot_type: str | None = None
     # Parallel part writers on this machine.
     num_workers: int = 1
     shard_index: int = 0
@@ -100,6 +102,7 @@ def convert_videos(cfg: ConvertVideosConfig) -> dict:
         clips_per_part=cfg.clips_per_part, num_workers=cfg.num_workers, shard_index=cfg.shard_index,
         num_shards=cfg.num_shards, frame_count_tolerance=cfg.frame_count_tolerance, max_clip_mb=cfg.max_clip_mb,
         work_dir=cfg.work_dir, keep_parts=cfg.keep_parts, vcodec=cfg.vcodec, report_extra=extra,
+        robot_type=cfg.robot_type,
     )  # fmt: skip
     return run_conversion(items, settings)
 
