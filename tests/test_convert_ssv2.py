@@ -167,6 +167,19 @@ def test_kill_at_any_stage_then_resume_gives_the_clean_result(ssv2_input, clean_
     )
 
 
+def test_a_worker_killed_inside_the_pool_is_reported_and_the_rerun_resumes(ssv2_input, clean_episodes, tmp_path):
+    root = tmp_path / "ds"
+    env = {"CLAW_CONVERT_DEBUG_KILL": "after_episodes=2"}  # inherited by the spawned workers
+    proc = convert(*ssv2_input, root, "--num_workers=2", env=env, check=False)
+    assert proc.returncode == 3 and "worker process died" in proc.stderr and "Rerun the same command" in proc.stderr
+    assert not root.exists()
+    convert(*ssv2_input, root, "--num_workers=2")
+    resumed = read_episodes(root, "local/ssv2")
+    assert [ep["key"] for ep in resumed] == [ep["key"] for ep in clean_episodes]
+    for a, b in zip(resumed, clean_episodes, strict=True):
+        np.testing.assert_array_equal(a["frames"], b["frames"])
+
+
 def test_shards_then_merge_equal_the_single_machine_run(ssv2_input, clean_episodes, tmp_path):
     convert(*ssv2_input, tmp_path / "shard_0", "--shard_index=0", "--num_shards=2", "--num_workers=2")
     convert(*ssv2_input, tmp_path / "shard_1", "--shard_index=1", "--num_shards=2")

@@ -54,6 +54,10 @@ class ConversionError(Exception):
     """A problem with the command line or the output folder; the message names the flag/file and the fix."""
 
 
+class WorkerDied(Exception):
+    """A part writer process died (killed, out of memory); the journaled parts are safe, rerun to resume."""
+
+
 @dataclass
 class ClipItem:
     """One clip of the work list. `columns` are constant per-episode values written on every frame."""
@@ -508,7 +512,15 @@ def run_conversion(all_items: list[ClipItem], settings: EngineSettings, log=prin
                     queue.get()
                     progress.update(1)
                 for fut in finished:
-                    record(fut.result())
+                    try:
+                        result = fut.result()
+                    except cf.process.BrokenProcessPool as exc:
+                        done_now = len(journal.parts())
+                        raise WorkerDied(
+                            f"a worker process died (killed or out of memory?) while writing part {futures[fut]}; "
+                            f"{done_now} of {num_parts} parts are journaled and kept. Rerun the same command to resume"
+                        ) from exc
+                    record(result)
             while not queue.empty():
                 queue.get()
                 progress.update(1)

@@ -23,7 +23,7 @@ from pathlib import Path
 from lerobot.configs import parser
 
 from .cli_common import expand_merge_from, output_size, require
-from .conversion import ConversionError, EngineSettings, merge_shards, run_conversion
+from .conversion import ConversionError, EngineSettings, WorkerDied, merge_shards, run_conversion
 from .ssv2_labels import COLUMN_FEATURES, build_ssv2_items
 
 DEFAULT_CAMERA_KEY = "observation.images.front"
@@ -109,6 +109,9 @@ def _main(cfg: ConvertSSv2Config) -> int:
     except ConversionError as exc:
         print(f"claw-convert-ssv2: error: {exc}", file=sys.stderr)
         return 2
+    except WorkerDied as exc:
+        print(f"claw-convert-ssv2: error: {exc}", file=sys.stderr)
+        return 3
     return 0 if report["counts"]["converted"] > 0 else 1
 
 

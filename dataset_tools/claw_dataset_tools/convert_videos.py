@@ -22,7 +22,7 @@ from pathlib import Path
 from lerobot.configs import parser
 
 from .cli_common import expand_merge_from, output_size, require
-from .conversion import ConversionError, EngineSettings, merge_shards, run_conversion
+from .conversion import ConversionError, EngineSettings, WorkerDied, merge_shards, run_conversion
 from .video_folder import COLUMN_FEATURES, DEFAULT_EXTENSIONS, build_video_items
 
 DEFAULT_CAMERA_KEY = "observation.images.front"
@@ -114,6 +114,9 @@ def _main(cfg: ConvertVideosConfig) -> int:
     except ConversionError as exc:
         print(f"claw-convert-videos: error: {exc}", file=sys.stderr)
         return 2
+    except WorkerDied as exc:
+        print(f"claw-convert-videos: error: {exc}", file=sys.stderr)
+        return 3
     return 0 if report["counts"]["converted"] > 0 else 1
 
 
