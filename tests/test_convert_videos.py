@@ -145,6 +145,8 @@ def test_bad_flags_are_clear_errors(play_folder, tmp_path):
         (dict(embodiment="robot arm"), "must be a plain tag"),
         (dict(resize=32, height=16, width=16), "either --resize or --height/--width"),
         (dict(videos_dir=tmp_path / "nope"), "is not a folder"),
+        (dict(resize=16), "too small for the AV1 encoder"),  # SVT-AV1 would die with SIGFPE
+        (dict(height=30, width=41, vcodec="h264"), "needs even sides"),
     ]
     for overrides, message in cases:
         cfg = ConvertVideosConfig(

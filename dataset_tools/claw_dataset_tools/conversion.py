@@ -360,6 +360,24 @@ def resolve_geometry(items: list[ClipItem], size, fps) -> tuple[tuple[int, int],
     raise ConversionError("no readable video among the inputs, so there is nothing to convert")
 
 
+def check_encodable(size: tuple[int, int], vcodec: str | None) -> None:
+    """Refuses frame sizes the encoder cannot take, before any work starts.
+
+    SVT-AV1 (LeRobot's default) dies with SIGFPE on narrow frames (measured with PyAV 15.1: 24x24 and
+    32x24 crash, 24x32 and 28x28 work), which would kill a run without a message; other codecs with
+    yuv420p need even sides.
+    """
+    height, width = size
+    if vcodec in (None, "libsvtav1"):
+        if min(height, width) < 32:
+            raise ConversionError(
+                f"output size {height}x{width} is too small for the AV1 encoder (SVT-AV1 needs at least 32x32); "
+                "pass a larger --resize, or --vcodec=h264"
+            )
+    elif height % 2 or width % 2 or min(height, width) < 8:
+        raise ConversionError(f"output size {height}x{width}: --vcodec={vcodec} needs even sides of at least 8")
+
+
 def read_report(root: Path) -> dict | None:
     path = Path(root) / "meta" / REPORT_NAME
     if not path.exists():
@@ -420,6 +438,7 @@ def run_conversion(all_items: list[ClipItem], settings: EngineSettings, log=prin
     journal = Journal(work_dir / "journal.jsonl")
 
     size, fps, reference = resolve_geometry(all_items, settings.size, settings.fps)
+    check_encodable(size, settings.vcodec)
     settings.size, settings.fps = size, fps
     fingerprint = settings.fingerprint()
 
