@@ -188,6 +188,7 @@ class StageRunner:
     def _run_command(self, stage: Stage, log: Path, counter: str) -> None:
         env = {**os.environ, **stage.env}
         env["PATH"] = f"{venv_bin()}{os.pathsep}{env.get('PATH', '')}"
+        env.setdefault("PYTHONUNBUFFERED", "1")  # a piped child would otherwise hold its log lines back
         with open(log, "wb") as fh:
             proc = subprocess.Popen(stage.command, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, env=env)
             assert proc.stdout is not None
@@ -214,6 +215,7 @@ class StageRunner:
             if not chunk:
                 break
             fh.write(chunk)
+            fh.flush()  # so `tail -f logs/<stage>.log` follows the child live
             if self.verbose:
                 sys.stdout.buffer.write(chunk)
                 sys.stdout.flush()
