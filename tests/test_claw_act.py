@@ -378,3 +378,41 @@ def test_scratch_trains_everything_on_robot_actions(scratch_run):
     assert learnable == total
     policy = ClawActPolicy.from_pretrained(ckpt)
     assert policy.model.action_head.weight.shape == (2, 32) and type(policy.model.action_head) is torch.nn.Linear
+
+
+def make_ur5_like_dataset(root: Path, repo_id: str = "local/ur5_like") -> tuple[str, Path]:
+    """Block-world frames with the claw_ur5 env's feature shapes (7-d state, 4-d action)."""
+    from claw_dataset_tools.synthetic import render_block_world
+
+    rng = np.random.default_rng(5)
+    features = {
+        CAMERA: {"dtype": "video", "shape": (64, 64, 3), "names": ["height", "width", "channels"]},
+        "observation.state": {"dtype": "float32", "shape": (7,), "names": [f"s{i}" for i in range(7)]},
+        "action": {"dtype": "float32", "shape": (4,), "names": [f"a{i}" for i in range(4)]},
+    }
+    dataset = LeRobotDataset.create(repo_id=repo_id, fps=10, features=features, root=root, use_videos=True)
+    for _ in range(2):
+        episode = render_block_world(rng, 16, 64)
+        for t in range(16):
+            state = rng.uniform(-1, 1, 7).astype(np.float32)
+            dataset.add_frame({CAMERA: episode.frames[t], "observation.state": state,
+                               "action": np.tanh(state[:4]).astype(np.float32), "task": "push the duck"})
+        dataset.save_episode()
+    dataset.finalize()
+    return repo_id, root
+
+
+def test_finetuned_policy_runs_in_lerobot_eval_on_claw_ur5(pretrain_run, tmp_path):
+    data = make_ur5_like_dataset(tmp_path / "ur5_like")
+    train(data, tmp_path / "ft", f"--policy.path={pretrain_run[0]}", "--policy.stage=finetune", steps=2)
+    out = tmp_path / "eval"
+    run_cli(
+        [
+            "lerobot-eval", f"--policy.path={checkpoint(tmp_path / 'ft')}", "--env.type=claw_ur5", "--env.task=push_duck",
+            "--env.episode_length=6", "--eval.n_episodes=1", "--eval.batch_size=1", "--eval.use_async_envs=false",
+            "--policy.device=cpu", f"--output_dir={out}",
+        ],
+        timeout=600,
+    )
+    info = json.loads(next(out.rglob("eval_info.json")).read_text())
+    assert "pc_success" in json.dumps(info)

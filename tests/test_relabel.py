@@ -240,3 +240,23 @@ def test_relabelled_dataset_trains_claw_act(relabelled, tmp_path):
     assert len(l1) >= 5 and np.mean(l1[-2:]) < np.mean(l1[:2]), l1
     config = json.loads((tmp_path / "train/checkpoints/last/pretrained_model/config.json").read_text())
     assert config["output_features"]["action"]["shape"] == [32] and config["stage"] == "pretrain"
+
+
+def test_image_datasets_are_read_through_lerobot(claw_ckpt, tmp_path):
+    """Cameras stored as images (not video) go through LeRobotDataset.__getitem__."""
+    from claw_dataset_tools.synthetic import render_block_world
+
+    root = tmp_path / "image_world"
+    features = {CAMERA: {"dtype": "image", "shape": (64, 64, 3), "names": ["height", "width", "channels"]}}
+    ds = LeRobotDataset.create(repo_id="local/image_world", fps=10, features=features, root=root, use_videos=False)
+    rng = np.random.default_rng(0)
+    for length in (6, 3):
+        episode = render_block_world(rng, length, 64)
+        for t in range(length):
+            ds.add_frame({CAMERA: episode.frames[t], "task": "play"})
+        ds.save_episode()
+    ds.finalize()
+    out = relabel_dataset("local/image_world", root, str(claw_ckpt), "local/image_latents", tmp_path / "out",
+                          device="cpu", num_workers=0, batch_size=4, progress=False)
+    np.testing.assert_allclose(parquet_column(out, "action"), expected_latents(("local/image_world", root), claw_ckpt),
+                               atol=2e-5)

@@ -448,6 +448,8 @@ def relabel_dataset(
         torch_device = torch.device("cuda", state.local_process_index)
     autocast = resolve_dtype(dtype, torch_device)
 
+    if not (root / "meta" / "info.json").is_file():
+        raise RelabelError(f"--dataset.root={root} has no meta/info.json: point it at the LeRobotDataset folder")
     meta = LeRobotDatasetMetadata(repo_id, root=root)
     identity = checkpoint_identity(policy_path, policy_revision)
     lam_config = identity["config"]
