@@ -7,6 +7,7 @@ from .metrics import effective_rank, mean_pairwise_cosine, psnr
 from .planner import CEMResult, mpc_cem, nearest_neighbour_actions, run_mpc
 from .presets import PRESETS, build_claw
 from .sampler import probability_flow_sample, sample_from_generator
+from .transformer import set_attention_kernel
 from .uvit import UViT, structured_causal_mask
 from .vpsde import VPSDE
 
@@ -28,5 +29,6 @@ __all__ = [
     "psnr",
     "run_mpc",
     "sample_from_generator",
+    "set_attention_kernel",
     "structured_causal_mask",
 ]

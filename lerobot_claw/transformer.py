@@ -16,6 +16,38 @@ from torch import Tensor, nn
 
 AttendFn = Callable[[Tensor, Tensor, Tensor], Tensor]
 
+_KERNELS = ("auto", "sdpa", "matmul")
+_attention_kernel = "auto"
+
+
+def set_attention_kernel(kernel: str) -> None:
+    """Picks how `attention` runs: "sdpa" (torch's fused kernels), "matmul" (bmm + softmax) or "auto".
+
+    "auto" uses "matmul" on CPU when a backward pass will follow and "sdpa" otherwise: on CPU the
+    fused bf16 SDPA forward is ~2x faster than bmm + softmax, but its backward is ~2x slower, and a
+    whole paper-size training step measured ~20 % faster with "matmul" (docs/model.md). The matmul
+    path stores the attention probabilities, so it costs memory (B·heads·L·keys per block).
+    """
+    global _attention_kernel
+    if kernel not in _KERNELS:
+        raise ValueError(f"attention kernel must be one of {_KERNELS}, got {kernel!r}")
+    _attention_kernel = kernel
+
+
+def attention(q: Tensor, k: Tensor, v: Tensor, mask: Tensor | None = None) -> Tensor:
+    """softmax(q kᵀ / sqrt(d) masked) v with a boolean mask (True = may attend), broadcast like SDPA's."""
+    kernel = _attention_kernel
+    if kernel == "auto":
+        training = torch.is_grad_enabled() and (q.requires_grad or k.requires_grad or v.requires_grad)
+        kernel = "matmul" if q.device.type == "cpu" and training else "sdpa"
+    if kernel == "sdpa":
+        return F.scaled_dot_product_attention(q, k, v, attn_mask=mask)
+    scores = (q * q.shape[-1] ** -0.5) @ k.transpose(-1, -2)
+    if mask is not None:
+        # Masked scores become -inf, so their softmax weight is exactly 0: the mask stays exact.
+        scores = scores.masked_fill(~mask, float("-inf"))
+    return torch.softmax(scores, dim=-1) @ v
+
 
 class Attention(nn.Module):
     """Multi-head self-attention; `mask` is a boolean (L, L) or (B, 1, L, L), True = may attend."""
@@ -36,7 +68,7 @@ class Attention(nn.Module):
         if attend is not None:
             y = attend(q, k, v)
         else:
-            y = F.scaled_dot_product_attention(q, k, v, attn_mask=mask)
+            y = attention(q, k, v, mask)
         return self.proj(y.transpose(1, 2).reshape(b, n, d))
 
 

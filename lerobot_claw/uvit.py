@@ -21,10 +21,9 @@ embedding) reaches the other tokens and the pass is cheaper.
 from __future__ import annotations
 
 import torch
-import torch.nn.functional as F
 from torch import Tensor, nn
 
-from .transformer import Block, check_image_geometry, init_weights, patchify, timestep_embedding, unpatchify
+from .transformer import Block, attention, check_image_geometry, init_weights, patchify, timestep_embedding, unpatchify
 
 
 def structured_causal_mask(
@@ -77,7 +76,7 @@ class FrameBlockAttention:
     def __call__(self, q: Tensor, k: Tensor, v: Tensor) -> Tensor:
         b, h, _, d = q.shape
         p, c, n = self.p, self.c, self.n
-        out_prefix = F.scaled_dot_product_attention(q[:, :, :p], k[:, :, :p], v[:, :, :p], attn_mask=self.prefix_mask)
+        out_prefix = attention(q[:, :, :p], k[:, :, :p], v[:, :, :p], self.prefix_mask)
 
         def frames(x: Tensor) -> Tensor:  # (B, H, cN, D) -> (B*c, H, N, D)
             return x[:, :, p:].reshape(b, h, c, n, d).transpose(1, 2).reshape(b * c, h, n, d)
@@ -87,7 +86,7 @@ class FrameBlockAttention:
             return torch.cat([prefix, frames(x)], dim=2)
 
         mask = self.frame_mask.repeat(b, 1, 1, 1)  # (B*c, 1, 1, P+N)
-        out = F.scaled_dot_product_attention(frames(q), with_prefix(k), with_prefix(v), attn_mask=mask)
+        out = attention(frames(q), with_prefix(k), with_prefix(v), mask)
         out = out.reshape(b, c, h, n, d).transpose(1, 2).reshape(b, h, c * n, d)
         return torch.cat([out_prefix, out], dim=2)  # (B, H, L, D)
 

@@ -5,7 +5,15 @@ from __future__ import annotations
 import pytest
 import torch
 
-from lerobot_claw import UViT, structured_causal_mask
+from lerobot_claw import UViT, set_attention_kernel, structured_causal_mask
+
+
+@pytest.fixture(params=["sdpa", "matmul"])
+def kernel(request):
+    """Runs a test under both attention kernels (the default "auto" picks per device and grad mode)."""
+    set_attention_kernel(request.param)
+    yield request.param
+    set_attention_kernel("auto")
 
 
 def tiny_uvit(**kw) -> UViT:
@@ -24,7 +32,7 @@ def inputs(b: int = 2, c: int = 4, seed: int = 1):
 
 
 @pytest.mark.parametrize("with_cond", [True, False])
-def test_later_actions_and_frames_do_not_reach_earlier_frames(with_cond):
+def test_later_actions_and_frames_do_not_reach_earlier_frames(with_cond, kernel):
     model = tiny_uvit()
     x, t, z, cond = inputs()
     cond = cond if with_cond else None
@@ -40,7 +48,7 @@ def test_later_actions_and_frames_do_not_reach_earlier_frames(with_cond):
 
 
 @pytest.mark.parametrize("with_cond", [True, False])
-def test_earlier_action_changes_every_later_frame(with_cond):
+def test_earlier_action_changes_every_later_frame(with_cond, kernel):
     model = tiny_uvit()
     x, t, z, cond = inputs()
     cond = cond if with_cond else None
@@ -109,7 +117,7 @@ def test_shapes_dtype_and_bad_inputs():
 
 
 @pytest.mark.parametrize("with_cond", [True, False])
-def test_block_sparse_attention_equals_dense_masked_attention(with_cond):
+def test_block_sparse_attention_equals_dense_masked_attention(with_cond, kernel):
     fast = tiny_uvit()
     dense = tiny_uvit(attention="dense")
     dense.load_state_dict(fast.state_dict())
@@ -119,7 +127,7 @@ def test_block_sparse_attention_equals_dense_masked_attention(with_cond):
         torch.testing.assert_close(fast(x, t, z, cond), dense(x, t, z, cond), atol=1e-5, rtol=1e-5)
 
 
-def test_dense_path_also_keeps_the_mask_property():
+def test_dense_path_also_keeps_the_mask_property(kernel):
     model = tiny_uvit(attention="dense")
     x, t, z, cond = inputs()
     base = model(x, t, z, cond)
@@ -127,3 +135,17 @@ def test_dense_path_also_keeps_the_mask_property():
     z2[:, 2:] += 5.0
     x2[:, 2:] *= -3.0
     assert torch.equal(model(x2, t, z2, cond)[:, :2], base[:, :2])
+
+
+def test_attention_kernels_agree_and_auto_picks_per_mode():
+    model = tiny_uvit()
+    x, t, z, cond = inputs()
+    set_attention_kernel("sdpa")
+    ref = model(x, t, z, cond)
+    set_attention_kernel("matmul")
+    try:
+        torch.testing.assert_close(model(x, t, z, cond), ref, atol=1e-5, rtol=1e-5)
+    finally:
+        set_attention_kernel("auto")
+    with pytest.raises(ValueError, match="attention kernel"):
+        set_attention_kernel("flash")
