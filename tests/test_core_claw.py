@@ -81,7 +81,16 @@ def test_conditioned_pass_gradient_is_not_reversed():
     torch.testing.assert_close(g_on, model.lam.patch_embed.weight.grad)
 
 
-def test_loss_falls_on_block_world():
+@pytest.fixture
+def one_thread():
+    """Tiny matmuls gain nothing from threads, and on a shared CPU OpenMP barriers can stall them badly."""
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(before)
+
+
+def test_loss_falls_on_block_world(one_thread):
     torch.manual_seed(0)
     model = build_claw(
         "small", image_size=16, lam_dim=48, lam_depth=2, lam_heads=2, wm_dim=64, wm_depth=2, wm_heads=2, max_actions=2
