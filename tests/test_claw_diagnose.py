@@ -20,7 +20,9 @@ pytestmark = pytest.mark.slow
 
 def test_claw_diagnose_writes_every_meter(tmp_path_factory, tmp_path, block_world_dataset):
     repo_id, root = block_world_dataset
-    model_dir = trained_run(tmp_path_factory, block_world_dataset) / "checkpoints" / "000004" / "pretrained_model"
+    model_dir = (
+        trained_run(tmp_path_factory, block_world_dataset) / "checkpoints" / "000004" / "pretrained_model"
+    )
     out = tmp_path / "meters" / "claw.json"
     proc = run_cli(
         ["claw-diagnose", f"--policy.path={model_dir}", f"--dataset.repo_id={repo_id}", f"--dataset.root={root}",
@@ -33,7 +35,9 @@ def test_claw_diagnose_writes_every_meter(tmp_path_factory, tmp_path, block_worl
         assert key in proc.stdout, key
     assert result["delta_psnr"] == pytest.approx(result["psnr_rollout"] - result["psnr_random"])
     assert result["leakage_psnr"] == pytest.approx(result["psnr_zonly"] - result["psnr_zonly_shuffled"])
-    assert 1.0 <= result["latent_effective_rank"] <= 32.0 and result["latent_norm"] == pytest.approx(1.0, abs=1e-4)
+    assert 1.0 <= result["latent_effective_rank"] <= 32.0 and result["latent_norm"] == pytest.approx(
+        1.0, abs=1e-4
+    )
     # Consecutive block-world frames differ only by the moving block: copying o_i is a strong baseline.
     assert result["psnr_copy_first"] > 15.0
     assert (result["num_samples"], result["num_steps"], result["train_step"]) == (6, 3, 4)

@@ -13,28 +13,47 @@ from lerobot.configs.policies import PreTrainedConfig
 from lerobot.configs.types import FeatureType, PipelineFeatureType, PolicyFeature
 from lerobot.datasets.dataset_metadata import LeRobotDatasetMetadata
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
-from lerobot.policies.factory import get_policy_class, make_policy, make_policy_config, make_pre_post_processors
+from lerobot.policies.factory import (
+    get_policy_class,
+    make_policy,
+    make_policy_config,
+    make_pre_post_processors,
+)
 from lerobot.processor import ProcessorStepRegistry
-from lerobot_claw import adversarial_weight
 from lerobot_policy_claw.configuration_claw import ClawConfig, ClawConfigError
 from lerobot_policy_claw.diagnostics import LATENT_METERS, SAMPLING_METERS
 from lerobot_policy_claw.modeling_claw import ClawPolicy
 from lerobot_policy_claw.processor_claw import ClawResizeImagesProcessorStep, resize_frames
 
+from lerobot_claw import adversarial_weight
+
 CAM = "observation.images.front"
 # Smaller than the small preset still, so each test runs in well under a second of model time.
 TINY = dict(
-    preset="small", image_size=16, lam_dim=32, lam_depth=1, lam_heads=2, wm_dim=32, wm_depth=2, wm_heads=2, device="cpu"
+    preset="small",
+    image_size=16,
+    lam_dim=32,
+    lam_depth=1,
+    lam_heads=2,
+    wm_dim=32,
+    wm_depth=2,
+    wm_heads=2,
+    device="cpu",
 )
 
 
 def tiny_config(**overrides) -> ClawConfig:
-    return ClawConfig(**{**TINY, "input_features": {CAM: PolicyFeature(FeatureType.VISUAL, (3, 64, 64))}, **overrides})
+    return ClawConfig(
+        **{**TINY, "input_features": {CAM: PolicyFeature(FeatureType.VISUAL, (3, 64, 64))}, **overrides}
+    )
 
 
 def clip_batch(b: int = 4, c: int = 4, size: int = 64, seed: int = 0) -> dict[str, torch.Tensor]:
     g = torch.Generator().manual_seed(seed)
-    return {CAM: torch.rand(b, c + 1, 3, size, size, generator=g), f"{CAM}_is_pad": torch.zeros(b, c + 1, dtype=torch.bool)}
+    return {
+        CAM: torch.rand(b, c + 1, 3, size, size, generator=g),
+        f"{CAM}_is_pad": torch.zeros(b, c + 1, dtype=torch.bool),
+    }
 
 
 def test_registration_resolves_claw():
@@ -57,7 +76,11 @@ def test_registration_resolves_claw():
 
 def test_defaults_are_the_paper_table():
     cfg = ClawConfig()
-    assert (cfg.optimizer_lr, cfg.optimizer_weight_decay, tuple(cfg.optimizer_betas)) == (3e-4, 0.03, (0.99, 0.99))
+    assert (cfg.optimizer_lr, cfg.optimizer_weight_decay, tuple(cfg.optimizer_betas)) == (
+        3e-4,
+        0.03,
+        (0.99, 0.99),
+    )
     assert (cfg.optimizer_warmup_steps, cfg.adversarial_steps, cfg.adversarial_gamma) == (5000, 100_000, 10.0)
     assert (cfg.image_size, cfg.patch_size, cfg.latent_dim) == (64, 4, 32)
     assert (cfg.lam_dim, cfg.lam_depth, cfg.lam_heads) == (512, 8, 8)
@@ -102,24 +125,33 @@ def test_dataset_without_camera_fails_in_make_policy(tmp_path):
     import numpy as np
 
     features = {"observation.state": {"dtype": "float32", "shape": (2,), "names": ["x", "y"]}}
-    ds = LeRobotDataset.create(repo_id="local/no_cam", fps=10, features=features, root=tmp_path / "no_cam", use_videos=False)
+    ds = LeRobotDataset.create(
+        repo_id="local/no_cam", fps=10, features=features, root=tmp_path / "no_cam", use_videos=False
+    )
     for _ in range(2):
         for _ in range(8):
             ds.add_frame({"observation.state": np.zeros(2, dtype=np.float32), "task": "none"})
         ds.save_episode()
     ds.finalize()
     meta = LeRobotDatasetMetadata("local/no_cam", root=tmp_path / "no_cam")
-    with pytest.raises(ValueError, match=r"needs at least one camera .* features are \['observation.state'\]"):
+    with pytest.raises(
+        ValueError, match=r"needs at least one camera .* features are \['observation.state'\]"
+    ):
         make_policy(ClawConfig(**TINY), ds_meta=meta)
 
 
 def test_unknown_image_key_and_too_long_stride_fail_in_make_policy(block_world_dataset):
     repo_id, root = block_world_dataset
     meta = LeRobotDatasetMetadata(repo_id, root=root)
-    with pytest.raises(ValueError, match=r"image_key=observation.images.wrist is not a camera .*observation.images.front"):
+    with pytest.raises(
+        ValueError, match=r"image_key=observation.images.wrist is not a camera .*observation.images.front"
+    ):
         make_policy(ClawConfig(**TINY, image_key="observation.images.wrist"), ds_meta=meta)
     # 4 tokens x stride 8 needs 33 frames; the fixture's episodes have 24.
-    with pytest.raises(ValueError, match=r"needs 33 frames .* longest episode has 24 frames. Fix: lower --policy.frame_stride to at most 5"):
+    with pytest.raises(
+        ValueError,
+        match=r"needs 33 frames .* longest episode has 24 frames. Fix: lower --policy.frame_stride to at most 5",
+    ):
         make_policy(ClawConfig(**TINY, frame_stride=8), ds_meta=meta)
     policy = make_policy(ClawConfig(**TINY, frame_stride=5), ds_meta=meta)  # 21 frames fit
     assert policy.image_key == CAM
@@ -134,14 +166,19 @@ def test_real_batch_through_processor_and_forward(block_world_with_actions):
     cfg = ClawConfig(**TINY, frame_stride=2, diagnostics_freq=0)
     policy = make_policy(cfg, ds_meta=meta)
     assert set(cfg.output_features) == {"action"} and cfg.image_key == CAM
-    dataset = LeRobotDataset(repo_id, root=root, delta_timestamps=resolve_delta_timestamps(cfg, meta), video_backend="pyav")
+    dataset = LeRobotDataset(
+        repo_id, root=root, delta_timestamps=resolve_delta_timestamps(cfg, meta), video_backend="pyav"
+    )
     item = dataset[0]
     assert item[CAM].shape == (5, 3, 64, 64)
     # Frames 0, 2, 4, 6, 8 of episode 0 (frame_stride=2).
     assert torch.allclose(item[CAM][1], dataset[2][CAM][0], atol=1e-6)
     pre, _ = make_pre_post_processors(cfg, dataset_stats=meta.stats)
     batch = pre(torch.utils.data.default_collate([dataset[i] for i in (0, 5, 10)]))
-    assert batch[CAM].shape == (3, 5, 3, 16, 16) and 0.0 <= float(batch[CAM].min()) <= float(batch[CAM].max()) <= 1.0
+    assert (
+        batch[CAM].shape == (3, 5, 3, 16, 16)
+        and 0.0 <= float(batch[CAM].min()) <= float(batch[CAM].max()) <= 1.0
+    )
     loss, logs = policy.forward(batch)
     assert torch.isfinite(loss) and logs["valid_fraction"] == 1.0
 
@@ -212,10 +249,14 @@ def test_encode_and_rollout_shapes_norm_range_and_determinism():
     assert z.shape == (2, 5, 32)
     assert torch.allclose(z.norm(dim=-1), torch.ones(2, 5), atol=1e-5)
     # 6 latents > max_action_tokens (4): two autoregressive chunks.
-    out = policy.rollout(frames[:, 0], torch.cat([z, z[:, :1]], dim=1), num_steps=3, generator=torch.Generator().manual_seed(0))
+    out = policy.rollout(
+        frames[:, 0], torch.cat([z, z[:, :1]], dim=1), num_steps=3, generator=torch.Generator().manual_seed(0)
+    )
     assert out.shape == (2, 6, 3, 16, 16)
     assert out.min() >= 0.0 and out.max() <= 1.0
-    again = policy.rollout(frames[:, 0], torch.cat([z, z[:, :1]], dim=1), num_steps=3, generator=torch.Generator().manual_seed(0))
+    again = policy.rollout(
+        frames[:, 0], torch.cat([z, z[:, :1]], dim=1), num_steps=3, generator=torch.Generator().manual_seed(0)
+    )
     assert torch.equal(out, again)
     with pytest.raises(ValueError, match="rollout takes"):
         policy.rollout(frames, z)
@@ -259,7 +300,9 @@ def test_save_and_from_pretrained_folder_and_offline_hub_cache(tmp_path):
     (repo / "refs").mkdir()
     (repo / "refs" / "main").write_text(rev)
     cfg = PreTrainedConfig.from_pretrained("claw-test/tiny", cache_dir=cache, local_files_only=True)
-    from_hub = ClawPolicy.from_pretrained("claw-test/tiny", config=cfg, cache_dir=cache, local_files_only=True)
+    from_hub = ClawPolicy.from_pretrained(
+        "claw-test/tiny", config=cfg, cache_dir=cache, local_files_only=True
+    )
     _assert_same_policy(policy, from_hub)
 
 
@@ -268,9 +311,13 @@ def test_resize_step_clips_frames_and_features():
     obs = step.observation({CAM: torch.rand(2, 5, 3, 48, 64), "observation.state": torch.zeros(2, 2)})
     assert obs[CAM].shape == (2, 5, 3, 16, 16) and obs["observation.state"].shape == (2, 2)
     assert resize_frames(torch.full((3, 32, 32), 255, dtype=torch.uint8), 8).shape == (3, 8, 8)
-    assert torch.allclose(resize_frames(torch.full((1, 3, 32, 32), 255, dtype=torch.uint8), 8), torch.ones(1, 3, 8, 8))
+    assert torch.allclose(
+        resize_frames(torch.full((1, 3, 32, 32), 255, dtype=torch.uint8), 8), torch.ones(1, 3, 8, 8)
+    )
     same = torch.rand(1, 3, 16, 16)
     assert resize_frames(same, 16) is same
-    feats = step.transform_features({PipelineFeatureType.OBSERVATION: {CAM: PolicyFeature(FeatureType.VISUAL, (3, 64, 64))}})
+    feats = step.transform_features(
+        {PipelineFeatureType.OBSERVATION: {CAM: PolicyFeature(FeatureType.VISUAL, (3, 64, 64))}}
+    )
     assert feats[PipelineFeatureType.OBSERVATION][CAM].shape == (3, 16, 16)
     assert ClawResizeImagesProcessorStep(**step.get_config()) == step

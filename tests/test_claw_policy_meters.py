@@ -5,7 +5,13 @@ from __future__ import annotations
 
 import pytest
 import torch
-from lerobot_policy_claw.diagnostics import LATENT_METERS, SAMPLING_METERS, latent_spread, per_sample_psnrs, summarise
+from lerobot_policy_claw.diagnostics import (
+    LATENT_METERS,
+    SAMPLING_METERS,
+    latent_spread,
+    per_sample_psnrs,
+    summarise,
+)
 
 
 class StandInModel:

@@ -11,8 +11,9 @@ from pathlib import Path
 
 import pytest
 from conftest import run_cli
-from lerobot_claw import adversarial_weight
 from safetensors.torch import load_file
+
+from lerobot_claw import adversarial_weight
 
 pytestmark = pytest.mark.slow
 
@@ -29,7 +30,13 @@ TINY_FLAGS = [
     "--policy.diagnostics_num_steps=2",
     "--policy.adversarial_steps=10",
 ]
-LOOP_FLAGS = ["--policy.device=cpu", "--wandb.enable=false", "--num_workers=0", "--batch_size=4", "--log_freq=1"]
+LOOP_FLAGS = [
+    "--policy.device=cpu",
+    "--wandb.enable=false",
+    "--num_workers=0",
+    "--batch_size=4",
+    "--log_freq=1",
+]
 
 
 def dataset_flags(dataset: tuple[str, Path]) -> list[str]:
@@ -71,7 +78,15 @@ def test_train_end_to_end_writes_a_claw_checkpoint(tmp_path_factory, block_world
     assert "claw/resize_images" in [s["registry_name"] for s in steps]
     assert saved_step(run / "checkpoints" / "000002") == 2 and saved_step(run / "checkpoints" / "000004") == 4
     log = (run / "train.log").read_text()
-    for key in ("loss_cond", "loss_zonly", "delta", "psnr_rollout", "delta_psnr", "leakage_psnr", "latent_effective_rank"):
+    for key in (
+        "loss_cond",
+        "loss_zonly",
+        "delta",
+        "psnr_rollout",
+        "delta_psnr",
+        "leakage_psnr",
+        "latent_effective_rank",
+    ):
         logged(log, 4, key)
     assert logged(log, 1, "delta") == 0.0
     assert logged(log, 4, "delta") == pytest.approx(adversarial_weight(3, 10), abs=1e-3)
@@ -80,7 +95,9 @@ def test_train_end_to_end_writes_a_claw_checkpoint(tmp_path_factory, block_world
 def test_resume_keeps_the_step_counter(tmp_path_factory, block_world_dataset):
     run = trained_run(tmp_path_factory, block_world_dataset)
     config_path = run / "checkpoints" / "000004" / "pretrained_model" / "train_config.json"
-    proc = run_cli(["lerobot-train", f"--config_path={config_path}", "--resume=true", "--steps=6"], timeout=600)
+    proc = run_cli(
+        ["lerobot-train", f"--config_path={config_path}", "--resume=true", "--steps=6"], timeout=600
+    )
     log = proc.stdout + proc.stderr
     assert saved_step(run / "checkpoints" / "000006") == 6
     # The first resumed step uses the restored counter (4): δ continues instead of restarting at 0.
@@ -91,7 +108,9 @@ def test_policy_path_from_folder_and_offline_hub_cache(tmp_path_factory, tmp_pat
     run = trained_run(tmp_path_factory, block_world_dataset)
     model_dir = run / "checkpoints" / "000002" / "pretrained_model"
     flags = [*dataset_flags(block_world_dataset), *LOOP_FLAGS, "--steps=1", "--save_freq=1"]
-    run_cli(["lerobot-train", f"--policy.path={model_dir}", *flags, f"--output_dir={tmp_path / 'from_folder'}"])
+    run_cli(
+        ["lerobot-train", f"--policy.path={model_dir}", *flags, f"--output_dir={tmp_path / 'from_folder'}"]
+    )
     assert saved_step(tmp_path / "from_folder" / "checkpoints" / "000001") == 3
 
     hf_home = tmp_path / "hf_home"
@@ -101,7 +120,12 @@ def test_policy_path_from_folder_and_offline_hub_cache(tmp_path_factory, tmp_pat
     (repo / "refs").mkdir()
     (repo / "refs" / "main").write_text(rev)
     run_cli(
-        ["lerobot-train", "--policy.path=claw-test/block_world", *flags, f"--output_dir={tmp_path / 'from_hub'}"],
+        [
+            "lerobot-train",
+            "--policy.path=claw-test/block_world",
+            *flags,
+            f"--output_dir={tmp_path / 'from_hub'}",
+        ],
         env={"HF_HOME": str(hf_home), "HF_HUB_OFFLINE": "1"},
     )
     assert saved_step(tmp_path / "from_hub" / "checkpoints" / "000001") == 3
@@ -115,13 +139,18 @@ def test_stride_longer_than_the_episodes_fails_before_training(tmp_path, block_w
         check=False,
     )  # fmt: skip
     assert proc.returncode != 0
-    assert "longest episode has 24 frames" in proc.stderr and "--policy.frame_stride to at most 5" in proc.stderr
+    assert (
+        "longest episode has 24 frames" in proc.stderr and "--policy.frame_stride to at most 5" in proc.stderr
+    )
     assert not (out / "checkpoints").exists()
 
 
 @pytest.mark.parametrize(
     ("flag", "message"),
-    [("--policy.image_size=18", "not divisible by --policy.patch_size=4"), ("--policy.num_action_tokens=5", "max_action_tokens=4")],
+    [
+        ("--policy.image_size=18", "not divisible by --policy.patch_size=4"),
+        ("--policy.num_action_tokens=5", "max_action_tokens=4"),
+    ],
 )
 def test_bad_numbers_fail_at_parse_time(tmp_path, block_world_dataset, flag, message):
     out = tmp_path / "bad"

@@ -11,7 +11,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 from lerobot.configs.policies import PreTrainedConfig
-from lerobot.configs.types import FeatureType, NormalizationMode
+from lerobot.configs.types import NormalizationMode
 from lerobot.optim.optimizers import AdamWConfig
 from lerobot.optim.schedulers import ConstantWithWarmupSchedulerConfig
 
@@ -40,6 +40,7 @@ class ClawConfigError(Exception):
     Deliberately not a ValueError: draccus turns a ValueError from `__post_init__` into
     "Couldn't instantiate class ClawConfig" and drops the message that names the flag and the fix.
     """
+
 
 # The paper's schedule lengths (supplement Table "Training and model configuration"); the small
 # preset shortens them so a few-minute CPU run gets past the warm-up and sees δ rise.
@@ -192,13 +193,19 @@ class ClawConfig(PreTrainedConfig):
                 "lower num_action_tokens or raise max_action_tokens"
             )
         if self.frame_stride < 1:
-            raise ClawConfigError(f"--policy.frame_stride={self.frame_stride} must be >= 1 (1 = consecutive frames)")
+            raise ClawConfigError(
+                f"--policy.frame_stride={self.frame_stride} must be >= 1 (1 = consecutive frames)"
+            )
         if self.wm_depth < 2 or self.wm_depth % 2:
-            raise ClawConfigError(f"--policy.wm_depth={self.wm_depth} must be even and >= 2 (U-ViT in/out halves)")
+            raise ClawConfigError(
+                f"--policy.wm_depth={self.wm_depth} must be even and >= 2 (U-ViT in/out halves)"
+            )
         for dim_name, heads_name in (("lam_dim", "lam_heads"), ("wm_dim", "wm_heads")):
             dim, heads = getattr(self, dim_name), getattr(self, heads_name)
             if dim % heads:
-                raise ClawConfigError(f"--policy.{dim_name}={dim} is not divisible by --policy.{heads_name}={heads}")
+                raise ClawConfigError(
+                    f"--policy.{dim_name}={dim} is not divisible by --policy.{heads_name}={heads}"
+                )
         if self.adversarial_steps < 1 or self.num_sampling_steps < 1:
             raise ClawConfigError("--policy.adversarial_steps and --policy.num_sampling_steps must be >= 1")
 
@@ -252,7 +259,11 @@ class ClawConfig(PreTrainedConfig):
         if self.image_key is None:
             self.image_key = cameras[0]
             if len(cameras) > 1:
-                logging.info("claw: training on camera %s (of %s); set --policy.image_key to choose", self.image_key, cameras)
+                logging.info(
+                    "claw: training on camera %s (of %s); set --policy.image_key to choose",
+                    self.image_key,
+                    cameras,
+                )
         elif self.image_key not in cameras:
             raise ValueError(
                 f"--policy.image_key={self.image_key} is not a camera of the dataset; cameras: {cameras}. "
@@ -272,9 +283,13 @@ class ClawConfig(PreTrainedConfig):
             longest = max(lengths, default=0)
             fixes = []
             if (longest - 1) // self.num_action_tokens >= 1:
-                fixes.append(f"lower --policy.frame_stride to at most {(longest - 1) // self.num_action_tokens}")
+                fixes.append(
+                    f"lower --policy.frame_stride to at most {(longest - 1) // self.num_action_tokens}"
+                )
             if (longest - 1) // self.frame_stride >= 1:
-                fixes.append(f"lower --policy.num_action_tokens to at most {(longest - 1) // self.frame_stride}")
+                fixes.append(
+                    f"lower --policy.num_action_tokens to at most {(longest - 1) // self.frame_stride}"
+                )
             fixes.append("use longer episodes")
             raise ValueError(
                 f"Every episode of {source} is shorter than one claw clip: num_action_tokens={self.num_action_tokens} x "
@@ -284,6 +299,9 @@ class ClawConfig(PreTrainedConfig):
         if short:
             logging.warning(
                 "claw: %d of %d episodes are shorter than %d frames (num_action_tokens x frame_stride + 1) and are "
-                "never sampled: %s", len(short), len(lengths), need, short[:20]
+                "never sampled: %s",
+                len(short),
+                len(lengths),
+                need,
+                short[:20],
             )
-

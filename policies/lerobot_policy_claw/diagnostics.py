@@ -23,8 +23,9 @@ from __future__ import annotations
 
 import torch
 import torch.nn.functional as F  # noqa: N812
-from lerobot_claw import CLAW, effective_rank, mean_pairwise_cosine, psnr
 from torch import Tensor
+
+from lerobot_claw import CLAW, effective_rank, mean_pairwise_cosine, psnr
 
 SAMPLING_METERS = (
     "psnr_rollout",

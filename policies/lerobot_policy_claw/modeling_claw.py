@@ -14,9 +14,9 @@ from typing import Any
 
 import torch
 from lerobot.policies.pretrained import PreTrainedPolicy
-from lerobot_claw import CLAW, VPSDE, LatentActionModel, UViT, adversarial_weight
 from torch import Tensor
 
+from lerobot_claw import CLAW, VPSDE, LatentActionModel, UViT, adversarial_weight
 from lerobot_policy_claw.configuration_claw import ClawConfig
 from lerobot_policy_claw.diagnostics import compute_meters, latent_spread
 from lerobot_policy_claw.processor_claw import resize_frames
@@ -24,9 +24,17 @@ from lerobot_policy_claw.processor_claw import resize_frames
 
 def build_model(config: ClawConfig) -> CLAW:
     """Maps the config onto the `lerobot_claw` constructors, in one place."""
-    common = {"image_size": config.image_size, "patch_size": config.patch_size, "latent_dim": config.latent_dim}
+    common = {
+        "image_size": config.image_size,
+        "patch_size": config.patch_size,
+        "latent_dim": config.latent_dim,
+    }
     lam = LatentActionModel(
-        dim=config.lam_dim, depth=config.lam_depth, heads=config.lam_heads, mlp_ratio=config.mlp_ratio, **common
+        dim=config.lam_dim,
+        depth=config.lam_depth,
+        heads=config.lam_heads,
+        mlp_ratio=config.mlp_ratio,
+        **common,
     )
     world_model = UViT(
         dim=config.wm_dim,
@@ -63,7 +71,8 @@ class ClawPolicy(PreTrainedPolicy):
         config.validate_features()
         if dataset_meta is not None:
             config.validate_episode_lengths(
-                list(dataset_meta.episodes["length"]), source=f"dataset {getattr(dataset_meta, 'repo_id', '')}".strip()
+                list(dataset_meta.episodes["length"]),
+                source=f"dataset {getattr(dataset_meta, 'repo_id', '')}".strip(),
             )
         self.model = build_model(config)
         # Optimizer steps taken, saved with the weights so a resumed run continues the δ schedule.
@@ -97,7 +106,9 @@ class ClawPolicy(PreTrainedPolicy):
         if not self.config.adversarial:
             return 0.0
         cfg = self.config
-        return adversarial_weight(int(self.train_step), cfg.adversarial_steps, cfg.adversarial_gamma, cfg.adversarial_cap)
+        return adversarial_weight(
+            int(self.train_step), cfg.adversarial_steps, cfg.adversarial_gamma, cfg.adversarial_cap
+        )
 
     def _to_model(self, images: Tensor) -> Tensor:
         """[0, 1] at any resolution → [-1, 1] at the model resolution."""
@@ -130,7 +141,9 @@ class ClawPolicy(PreTrainedPolicy):
             # Only reachable without LeRobot's sampler (e.g. an eval split): keep the graph and the
             # log keys, contribute nothing.
             loss = sum(p.reshape(-1)[0] for p in self.parameters()) * 0.0
-            logs.update({"loss_cond": 0.0, "loss_zonly": 0.0}, **latent_spread(torch.ones(1, self.config.latent_dim)))
+            logs.update(
+                {"loss_cond": 0.0, "loss_zonly": 0.0}, **latent_spread(torch.ones(1, self.config.latent_dim))
+            )
             logs.update(self._meters)
             return loss, logs
         clip = self._to_model(frames[valid])  # (B', c+1, 3, H, W) in [-1, 1]
@@ -141,7 +154,9 @@ class ClawPolicy(PreTrainedPolicy):
             logs.update(latent_spread(self._last_latents))
         if self.training and self._diagnostics_due():
             n = self.config.diagnostics_num_samples
-            meters = compute_meters(self.model, clip[:n].detach(), self.config.diagnostics_num_steps, self.config.diagnostics_seed)
+            meters = compute_meters(
+                self.model, clip[:n].detach(), self.config.diagnostics_num_steps, self.config.diagnostics_seed
+            )
             # Latent spread over a few samples says little; the per-step batch values cover it.
             self._meters = {k: v for k, v in meters.items() if not k.startswith("latent_")}
         # The last measurement is logged on every step so every rank emits the same keys each step
@@ -165,7 +180,9 @@ class ClawPolicy(PreTrainedPolicy):
             `(B, T-1, latent_dim)` unit-norm latents.
         """
         if frames.dim() != 5 or frames.shape[1] < 2:
-            raise ValueError(f"encode_latent_actions takes frames (B, T>=2, 3, H, W), got {tuple(frames.shape)}")
+            raise ValueError(
+                f"encode_latent_actions takes frames (B, T>=2, 3, H, W), got {tuple(frames.shape)}"
+            )
         return self.model.encode(self._to_model(frames.to(self.train_step.device)))
 
     @torch.no_grad()

@@ -78,7 +78,9 @@ class ClawResizeImagesProcessorStep(ObservationProcessorStep):
         obs = dict(features.get(PipelineFeatureType.OBSERVATION, {}))
         for key, feature in obs.items():
             if feature.type is FeatureType.VISUAL and self._selected(key):
-                obs[key] = PolicyFeature(type=feature.type, shape=(feature.shape[0], self.image_size, self.image_size))
+                obs[key] = PolicyFeature(
+                    type=feature.type, shape=(feature.shape[0], self.image_size, self.image_size)
+                )
         return {**features, PipelineFeatureType.OBSERVATION: obs}
 
 

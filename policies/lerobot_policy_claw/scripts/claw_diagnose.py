@@ -76,12 +76,16 @@ def _load_policy(cfg: DiagnoseConfig) -> tuple[Any, Any]:
     if cfg.policy is None:
         raise ValueError("claw-diagnose needs --policy.path=<checkpoint folder or Hub repo id>")
     if cfg.policy.type != "claw":
-        raise ValueError(f"--policy.path={cfg.policy.pretrained_path} is a {cfg.policy.type!r} checkpoint; claw-diagnose needs a claw one")
+        raise ValueError(
+            f"--policy.path={cfg.policy.pretrained_path} is a {cfg.policy.type!r} checkpoint; claw-diagnose needs a claw one"
+        )
     path = str(cfg.policy.pretrained_path)
     policy = ClawPolicy.from_pretrained(path, config=cfg.policy)
     try:
         preprocessor, _ = make_pre_post_processors(
-            policy.config, pretrained_path=path, preprocessor_overrides={"device_processor": {"device": policy.config.device}}
+            policy.config,
+            pretrained_path=path,
+            preprocessor_overrides={"device_processor": {"device": policy.config.device}},
         )
     except (FileNotFoundError, OSError) as err:  # a bare save_pretrained folder has no processor files
         logging.info("claw-diagnose: no processors in %s (%s); using fresh claw processors", path, err)
@@ -103,7 +107,9 @@ def _dataset(cfg: DiagnoseConfig, policy: Any) -> tuple[Any, list[int]]:
             f"the checkpoint was trained on camera {key!r} but dataset {cfg.dataset.repo_id} has cameras {meta.camera_keys}; "
             "measure on a dataset with that camera"
         )
-    policy.config.validate_episode_lengths(list(meta.episodes["length"]), source=f"dataset {cfg.dataset.repo_id}")
+    policy.config.validate_episode_lengths(
+        list(meta.episodes["length"]), source=f"dataset {cfg.dataset.repo_id}"
+    )
     dataset = LeRobotDataset(
         cfg.dataset.repo_id,
         root=cfg.dataset.root,
@@ -120,7 +126,9 @@ def _dataset(cfg: DiagnoseConfig, policy: Any) -> tuple[Any, list[int]]:
         absolute_to_relative_idx=dataset.absolute_to_relative_idx,
     )
     starts = sampler.indices
-    picks = np.unique(np.linspace(0, len(starts) - 1, num=min(cfg.num_samples, len(starts))).round().astype(int))
+    picks = np.unique(
+        np.linspace(0, len(starts) - 1, num=min(cfg.num_samples, len(starts))).round().astype(int)
+    )
     return dataset, [starts[i] for i in picks]
 
 
@@ -157,7 +165,9 @@ def diagnose(cfg: DiagnoseConfig) -> dict[str, Any]:
 
 def format_report(result: dict[str, Any]) -> str:
     """The figures as aligned `name  value` lines, meters first."""
-    lines = [f"claw-diagnose  {result['checkpoint']}  on  {result['dataset']}  ({result['num_samples']} clips, {result['num_steps']} ODE steps)"]
+    lines = [
+        f"claw-diagnose  {result['checkpoint']}  on  {result['dataset']}  ({result['num_samples']} clips, {result['num_steps']} ODE steps)"
+    ]
     for name in (*SAMPLING_METERS, *LATENT_METERS):
         unit = " dB" if "psnr" in name else ""
         lines.append(f"  {name:<24}{result[name]:>10.3f}{unit}")
