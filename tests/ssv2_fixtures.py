@@ -10,7 +10,6 @@ import json
 from pathlib import Path
 
 import numpy as np
-from conftest import run_cli
 
 TEMPLATES = [
     "Pushing [something] from left to right",
@@ -141,6 +140,8 @@ TINY_CLAW = ["--policy.type=claw", "--policy.preset=small", "--policy.image_size
 
 def train_claw_two_steps(repo_id: str, root: Path, out: Path) -> None:
     """`lerobot-train --policy.type=claw` reads the converted dataset as it is (extra columns included)."""
+    from conftest import run_cli
+
     dataset = [f"--dataset.repo_id={repo_id}", f"--dataset.root={root}", "--dataset.video_backend=pyav"]
     proc = run_cli(
         ["lerobot-train", *TINY_CLAW, *dataset, "--steps=2", "--save_freq=2", f"--output_dir={out}"],
@@ -151,6 +152,9 @@ def train_claw_two_steps(repo_id: str, root: Path, out: Path) -> None:
 
 
 def open_in_dataset_viz(repo_id: str, root: Path, out: Path) -> None:
+    """`lerobot-dataset-viz --save 1` writes a non-trivial .rrd for episode 0."""
+    from conftest import run_cli
+
     run_cli(["lerobot-dataset-viz", "--repo-id", repo_id, "--root", str(root), "--episode-index", "0", "--save", "1",
              "--output-dir", str(out), "--num-workers", "0"], timeout=600)  # fmt: skip
     (rrd,) = out.glob("*.rrd")
