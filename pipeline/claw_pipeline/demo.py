@@ -12,7 +12,7 @@ claw-demo                                   # CPU default into outputs/claw-demo
 claw-demo --quick --output_dir=/tmp/smoke   # every stage with tiny sizes (CI smoke test, ≤ 3 min)
 claw-demo --preset=gpu --device=cuda        # paper-sized CLAW, ImageNet ResNet-18 in ACT
 claw-demo --redo=[train_claw]               # force one stage (and nothing else) to run again
-claw-demo --dry_run=true                    # print the stage commands without running them
+claw-demo --dry_run                         # print the stage commands without running them
 ```
 
 Rerunning with the same `--output_dir` resumes: finished stages are skipped, an interrupted stage is
@@ -22,6 +22,7 @@ cleaned up and redone. Sizes of a finished run are not rechecked — use a new f
 
 import json
 import logging
+import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -30,7 +31,7 @@ from lerobot.configs import parser
 
 from claw_pipeline.presets import TASKS, Preset, get_preset
 from claw_pipeline.report import build_report, read_progress_scores, render_markdown, write_report
-from claw_pipeline.stages import Stage, StageFailed, StageRunner, cli
+from claw_pipeline.stages import Stage, StageFailed, StageRunner, cli, expand_bare_flags
 
 CKPT = Path("checkpoints/last/pretrained_model")
 IMAGENET_WEIGHTS = "ResNet18_Weights.IMAGENET1K_V1"
@@ -301,7 +302,7 @@ def run_demo(cfg: DemoConfig) -> dict:
 
 
 @parser.wrap()
-def main(cfg: DemoConfig) -> None:
+def _main(cfg: DemoConfig) -> None:
     logging.basicConfig(level=logging.INFO, format="%(message)s")
     try:
         run_demo(cfg)
@@ -309,6 +310,12 @@ def main(cfg: DemoConfig) -> None:
         raise SystemExit(f"claw-demo: stage failed\n{exc}\nFix the cause and rerun the same command to resume.") from None
     except ValueError as exc:
         raise SystemExit(f"claw-demo: {exc}") from None
+
+
+def main() -> None:
+    """Console script `claw-demo`; bare boolean flags (`--quick`) are accepted as `--quick=true`."""
+    sys.argv = [sys.argv[0], *expand_bare_flags(sys.argv[1:], ("quick", "dry_run", "verbose", "viz"))]
+    _main()
 
 
 if __name__ == "__main__":

@@ -237,6 +237,11 @@ class StageRunner:
             print(prefix + unshown[-160:], flush=True)
 
 
+def expand_bare_flags(argv: list[str], names: tuple[str, ...]) -> list[str]:
+    """`--quick` → `--quick=true` for the boolean flags in `names` (draccus wants a value)."""
+    return [f"{a}=true" if a.startswith("--") and a[2:] in names else a for a in argv]
+
+
 def _remove(path: Path) -> None:
     if path.is_dir() and not path.is_symlink():
         shutil.rmtree(path)

@@ -21,6 +21,7 @@ Open a recording with `rerun FILE.rrd`.
 """
 
 import logging
+import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -98,7 +99,7 @@ def write_views(cfg: VizConfig) -> Path:
     import rerun as rr
     import rerun.blueprint as rrb
 
-    from claw_pipeline.views.common import DatasetView, claw_stride, load_claw
+    from claw_pipeline.views.common import DatasetView, load_claw
     from claw_pipeline.views.world_model import log_episode, log_imagination, log_retrieval, log_transfer
 
     views = cfg.views()
@@ -166,12 +167,20 @@ def _database_stride(data, policy) -> int:
 
 
 @parser.wrap()
-def main(cfg: VizConfig) -> None:
+def _main(cfg: VizConfig) -> None:
     logging.basicConfig(level=logging.INFO, format="%(message)s")
     try:
         write_views(cfg)
     except (ValueError, FileNotFoundError) as exc:
         raise SystemExit(f"claw-viz: {exc}") from None
+
+
+def main() -> None:
+    """Console script `claw-viz`; a bare `--spawn` means `--spawn=true`."""
+    from claw_pipeline.stages import expand_bare_flags
+
+    sys.argv = [sys.argv[0], *expand_bare_flags(sys.argv[1:], ("spawn", "exclude_same_episode"))]
+    _main()
 
 
 if __name__ == "__main__":
