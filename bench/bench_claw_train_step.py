@@ -11,8 +11,9 @@ process (bf16 and fp32), so the figure says how close the model runs to what the
 FLOPs are counted analytically (see `forward_flops`): 2·m·k·n per linear layer, 4·q·k·d per
 attention for the keys each query actually attends in the block-sparse U-ViT attention, and a
 training step = 3x forward (backward ≈ 2x forward). Element-wise work (norms, GELU, softmax, AdamW)
-is not counted: it is overhead the ratio is meant to expose. torch.utils.flop_counter is printed as
-a cross-check of the linear part (it does not see CPU SDPA kernels).
+is not counted: it is overhead the ratio is meant to expose. torch.utils.flop_counter's count of the
+same step is printed as a cross-check (1.00 when attention runs as bmm + softmax, the CPU training
+default; below 1 where a fused SDPA kernel it cannot see runs instead).
 """
 
 from __future__ import annotations
@@ -113,13 +114,13 @@ def main() -> None:
     parser.add_argument("--presets", nargs="+", default=["paper", "small"], choices=sorted(PRESETS))
     parser.add_argument("--dtypes", nargs="+", default=["fp32", "bf16"], choices=["fp32", "bf16"])
     parser.add_argument("--devices", nargs="+", default=None, help="default: cpu, plus cuda when available")
-    parser.add_argument("--batch-size", type=int, default=None, help="default: paper 4 / small 32 (quick: 1 / 8); x8 on cuda")
-    parser.add_argument("--steps", type=int, default=None, help="timed steps after one warm-up (default 3, quick 1)")
+    parser.add_argument("--batch-size", type=int, default=None, help="default: paper 2 / small 32 (quick: 1 / 8); x8 on cuda")
+    parser.add_argument("--steps", type=int, default=None, help="timed steps after one warm-up (default 2, quick 1)")
     parser.add_argument("--threads", type=int, default=None, help="torch.set_num_threads (default: torch's choice)")
     args = parser.parse_args()
     if args.threads:
         torch.set_num_threads(args.threads)
-    steps = args.steps or (1 if args.quick else 3)
+    steps = args.steps or (1 if args.quick else 2)
     devices = args.devices or (["cpu", "cuda"] if torch.cuda.is_available() else ["cpu"])
     rows = []
     for device in devices:
@@ -129,7 +130,7 @@ def main() -> None:
         print(f"[{device}] matmul peak {probe_n}^3: bf16 {peaks['bf16'] / 1e9:.0f} GFLOP/s, fp32 {peaks['fp32'] / 1e9:.0f} GFLOP/s"
               f"  (threads={torch.get_num_threads()})", flush=True)  # fmt: skip
         for preset in args.presets:
-            default_batch = {"paper": 1 if args.quick else 4, "small": 8 if args.quick else 32}[preset]
+            default_batch = {"paper": 1 if args.quick else 2, "small": 8 if args.quick else 32}[preset]
             batch = args.batch_size or default_batch * (8 if device == "cuda" else 1)
             cfg = PRESETS[preset]
             flops = 3 * forward_flops(cfg, batch, cfg["max_actions"])

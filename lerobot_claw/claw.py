@@ -132,6 +132,8 @@ class CLAW(nn.Module):
 
         first (B, C, H, W), z (B, L, latent) -> (B, L, C, H, W).
         """
+        if z.dim() != 3 or z.shape[1] < 1:
+            raise ValueError(f"rollout needs latents of shape (B, L>=1, latent_dim), got {tuple(z.shape)}")
         chunks, current = [], first
         for start in range(0, z.shape[1], self.max_actions):
             chunk = self.predict(current, z[:, start : start + self.max_actions], num_steps, generator)

@@ -54,7 +54,7 @@ def structured_causal_mask(
 
 
 class FrameBlockAttention:
-    """Exact block-sparse form of the structured causal mask, for SDPA.
+    """Exact block-sparse form of the structured causal mask.
 
     The sequence is a prefix [t, z_1..z_c, (o_i)] of P tokens followed by c frames of N noisy tokens.
     Prefix rows only ever attend to the prefix, and frame j's rows attend to the prefix (actions
