@@ -8,12 +8,11 @@ import math
 from pathlib import Path
 
 import pytest
-from conftest import run_cli
 from lerobot.configs.default import DatasetConfig
 from lerobot.configs.policies import PreTrainedConfig
 from lerobot_policy_claw.diagnostics import LATENT_METERS, SAMPLING_METERS
 from lerobot_policy_claw.scripts.claw_diagnose import DiagnoseConfig, diagnose
-from test_claw_train_cli import trained_run
+from test_claw_train_cli import claw_cli, trained_run
 
 pytestmark = pytest.mark.slow
 
@@ -24,7 +23,7 @@ def test_claw_diagnose_writes_every_meter(tmp_path_factory, tmp_path, block_worl
         trained_run(tmp_path_factory, block_world_dataset) / "checkpoints" / "000004" / "pretrained_model"
     )
     out = tmp_path / "meters" / "claw.json"
-    proc = run_cli(
+    proc = claw_cli(
         ["claw-diagnose", f"--policy.path={model_dir}", f"--dataset.repo_id={repo_id}", f"--dataset.root={root}",
          "--dataset.video_backend=pyav", "--num_samples=6", "--num_steps=3", "--batch_size=4", f"--output={out}"],
         timeout=600,
@@ -59,5 +58,5 @@ def test_claw_diagnose_writes_every_meter(tmp_path_factory, tmp_path, block_worl
 
 def test_claw_diagnose_without_checkpoint_says_which_flag(block_world_dataset):
     repo_id, root = block_world_dataset
-    proc = run_cli(["claw-diagnose", f"--dataset.repo_id={repo_id}", f"--dataset.root={root}"], check=False)
+    proc = claw_cli(["claw-diagnose", f"--dataset.repo_id={repo_id}", f"--dataset.root={root}"], check=False)
     assert proc.returncode != 0 and "needs --policy.path" in proc.stderr

@@ -39,6 +39,12 @@ LOOP_FLAGS = [
 ]
 
 
+def claw_cli(args: list[str], env: dict | None = None, **kwargs):
+    """`run_cli` with one OpenMP thread: on a shared, oversubscribed CPU, torch's spinning worker
+    threads made these tiny runs up to 20x slower; one thread loses nothing at these sizes."""
+    return run_cli(args, env={"OMP_NUM_THREADS": "1", **(env or {})}, **kwargs)
+
+
 def dataset_flags(dataset: tuple[str, Path]) -> list[str]:
     repo_id, root = dataset
     return [f"--dataset.repo_id={repo_id}", f"--dataset.root={root}", "--dataset.video_backend=pyav"]
@@ -49,7 +55,7 @@ def trained_run(tmp_path_factory, dataset: tuple[str, Path]) -> Path:
     out = tmp_path_factory.getbasetemp() / "claw_train_run"
     if not (out / "checkpoints" / "000004" / "pretrained_model" / "model.safetensors").is_file():
         shutil.rmtree(out, ignore_errors=True)
-        proc = run_cli(
+        proc = claw_cli(
             ["lerobot-train", "--policy.type=claw", *TINY_FLAGS, *dataset_flags(dataset), *LOOP_FLAGS,
              "--steps=4", "--save_freq=2", f"--output_dir={out}"],
             timeout=600,
@@ -95,7 +101,7 @@ def test_train_end_to_end_writes_a_claw_checkpoint(tmp_path_factory, block_world
 def test_resume_keeps_the_step_counter(tmp_path_factory, block_world_dataset):
     run = trained_run(tmp_path_factory, block_world_dataset)
     config_path = run / "checkpoints" / "000004" / "pretrained_model" / "train_config.json"
-    proc = run_cli(
+    proc = claw_cli(
         ["lerobot-train", f"--config_path={config_path}", "--resume=true", "--steps=6"], timeout=600
     )
     log = proc.stdout + proc.stderr
@@ -108,7 +114,7 @@ def test_policy_path_from_folder_and_offline_hub_cache(tmp_path_factory, tmp_pat
     run = trained_run(tmp_path_factory, block_world_dataset)
     model_dir = run / "checkpoints" / "000002" / "pretrained_model"
     flags = [*dataset_flags(block_world_dataset), *LOOP_FLAGS, "--steps=1", "--save_freq=1"]
-    run_cli(
+    claw_cli(
         ["lerobot-train", f"--policy.path={model_dir}", *flags, f"--output_dir={tmp_path / 'from_folder'}"]
     )
     assert saved_step(tmp_path / "from_folder" / "checkpoints" / "000001") == 3
@@ -119,7 +125,7 @@ def test_policy_path_from_folder_and_offline_hub_cache(tmp_path_factory, tmp_pat
     shutil.copytree(model_dir, repo / "snapshots" / rev)
     (repo / "refs").mkdir()
     (repo / "refs" / "main").write_text(rev)
-    run_cli(
+    claw_cli(
         [
             "lerobot-train",
             "--policy.path=claw-test/block_world",
@@ -133,7 +139,7 @@ def test_policy_path_from_folder_and_offline_hub_cache(tmp_path_factory, tmp_pat
 
 def test_stride_longer_than_the_episodes_fails_before_training(tmp_path, block_world_dataset):
     out = tmp_path / "too_long"
-    proc = run_cli(
+    proc = claw_cli(
         ["lerobot-train", "--policy.type=claw", *TINY_FLAGS, "--policy.frame_stride=8", *dataset_flags(block_world_dataset),
          *LOOP_FLAGS, "--steps=2", f"--output_dir={out}"],
         check=False,
@@ -154,7 +160,7 @@ def test_stride_longer_than_the_episodes_fails_before_training(tmp_path, block_w
 )
 def test_bad_numbers_fail_at_parse_time(tmp_path, block_world_dataset, flag, message):
     out = tmp_path / "bad"
-    proc = run_cli(
+    proc = claw_cli(
         ["lerobot-train", "--policy.type=claw", *TINY_FLAGS, flag, *dataset_flags(block_world_dataset), *LOOP_FLAGS,
          "--steps=2", f"--output_dir={out}"],
         check=False,
