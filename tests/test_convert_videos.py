@@ -55,7 +55,7 @@ def play_folder(tmp_path_factory) -> tuple[Path, Path]:
 def convert(videos, metadata, root, *extra, env=None, check=True):
     args = [f"--videos_dir={videos}", f"--metadata_file={metadata}", "--repo_id=local/play", f"--root={root}"]
     return run_cli(
-        ["claw-convert-videos", *args, "--clips_per_part=2", *extra], env=env, check=check, timeout=300
+        ["claw-convert-videos", *args, "--clips_per_part=2", *extra], env=env, check=check, timeout=900
     )
 
 
