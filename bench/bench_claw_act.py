@@ -19,10 +19,9 @@ import argparse
 import statistics
 import time
 
+import lerobot_policy_claw  # noqa: F401
 import torch
 import torch.nn.functional as F  # noqa: N812
-
-import lerobot_policy_claw  # noqa: F401
 from lerobot.configs.types import FeatureType, PolicyFeature
 from lerobot.policies.act.configuration_act import ACTConfig
 from lerobot.policies.act.modeling_act import ACTPolicy
@@ -32,11 +31,27 @@ from lerobot_policy_claw.modeling_claw_act import ClawActPolicy
 CAMERA = "observation.images.front"
 PRESETS = {
     # A mid-sized ACT that fits a CPU benchmark; same ResNet-18 backbone as the default.
-    "medium": dict(dim_model=256, n_heads=8, dim_feedforward=1024, n_encoder_layers=2, n_decoder_layers=1,
-                   n_vae_encoder_layers=2, chunk_size=20, n_action_steps=20),
+    "medium": dict(
+        dim_model=256,
+        n_heads=8,
+        dim_feedforward=1024,
+        n_encoder_layers=2,
+        n_decoder_layers=1,
+        n_vae_encoder_layers=2,
+        chunk_size=20,
+        n_action_steps=20,
+    ),
     # The tests' dims with the full ResNet-18: the ResNet dominates, as in most ACT deployments.
-    "small": dict(dim_model=64, n_heads=4, dim_feedforward=128, n_encoder_layers=1, n_decoder_layers=1,
-                  n_vae_encoder_layers=1, chunk_size=10, n_action_steps=10),
+    "small": dict(
+        dim_model=64,
+        n_heads=4,
+        dim_feedforward=128,
+        n_encoder_layers=1,
+        n_decoder_layers=1,
+        n_vae_encoder_layers=1,
+        chunk_size=10,
+        n_action_steps=10,
+    ),
     "act": dict(),  # LeRobot's ACT defaults (52 M parameters, chunk 100)
 }
 
@@ -46,8 +61,13 @@ def make_configs(stage: str, preset: str, device: str) -> tuple[ACTConfig, ClawA
     inputs = {CAMERA: PolicyFeature(FeatureType.VISUAL, (3, 64, 64))}
     if stage != "pretrain":
         inputs["observation.state"] = PolicyFeature(FeatureType.STATE, (2,))
-    common = dict(input_features=inputs, output_features={"action": PolicyFeature(FeatureType.ACTION, (action_dim,))},
-                  pretrained_backbone_weights=None, device=device, **PRESETS[preset])
+    common = dict(
+        input_features=inputs,
+        output_features={"action": PolicyFeature(FeatureType.ACTION, (action_dim,))},
+        pretrained_backbone_weights=None,
+        device=device,
+        **PRESETS[preset],
+    )
     return ACTConfig(**common), ClawActConfig(stage=stage, **common)
 
 
@@ -125,13 +145,17 @@ def time_select(policies, observations, iters: int, device: str) -> list[list[fl
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     parser.add_argument("--iters", type=int, default=30)
     parser.add_argument("--batch_size", type=int, default=4)
     parser.add_argument("--preset", choices=sorted(PRESETS), default="small")
     parser.add_argument("--device", default="cuda" if torch.cuda.is_available() else "cpu")
     parser.add_argument("--stages", default="pretrain,scratch,finetune")
-    parser.add_argument("--threads", type=int, default=1, help="torch threads on CPU; 1 = time by thread CPU time")
+    parser.add_argument(
+        "--threads", type=int, default=1, help="torch threads on CPU; 1 = time by thread CPU time"
+    )
     args = parser.parse_args()
     global CLOCK
     if not args.device.startswith("cuda"):
@@ -139,18 +163,30 @@ def main() -> None:
         if args.threads == 1:
             CLOCK = time.thread_time
 
-    print(f"device={args.device} threads={torch.get_num_threads()} clock={CLOCK.__name__} preset={args.preset} batch={args.batch_size} iters={args.iters}")
-    print(f"{'stage':9s} {'act train ms':>12s} {'claw_act ms':>11s} {'ratio':>6s} | {'act select ms':>13s} {'claw_act ms':>11s} {'ratio':>6s}")
+    print(
+        f"device={args.device} threads={torch.get_num_threads()} clock={CLOCK.__name__} preset={args.preset} batch={args.batch_size} iters={args.iters}"
+    )
+    print(
+        f"{'stage':9s} {'act train ms':>12s} {'claw_act ms':>11s} {'ratio':>6s} | {'act select ms':>13s} {'claw_act ms':>11s} {'ratio':>6s}"
+    )
     generator = torch.Generator().manual_seed(0)
     for stage in args.stages.split(","):
         cfg, act, claw = build(stage, args.preset, args.device)
         batch = make_batch(cfg, args.batch_size, generator)
         obs = {k: v[:1] for k, v in batch.items() if k.startswith("observation.")}
         pair = [act, claw]
-        train = [statistics.median(t) * 1e3 for t in time_train(pair, [act_inputs(batch), batch], args.iters, args.device)]
-        select = [statistics.median(t) * 1e3 for t in time_select(pair, [act_inputs(obs), obs], args.iters, args.device)]
-        print(f"{stage:9s} {train[0]:12.1f} {train[1]:11.1f} {train[1] / train[0]:6.3f} | "
-              f"{select[0]:13.2f} {select[1]:11.2f} {select[1] / select[0]:6.3f}")
+        train = [
+            statistics.median(t) * 1e3
+            for t in time_train(pair, [act_inputs(batch), batch], args.iters, args.device)
+        ]
+        select = [
+            statistics.median(t) * 1e3
+            for t in time_select(pair, [act_inputs(obs), obs], args.iters, args.device)
+        ]
+        print(
+            f"{stage:9s} {train[0]:12.1f} {train[1]:11.1f} {train[1] / train[0]:6.3f} | "
+            f"{select[0]:13.2f} {select[1]:11.2f} {select[1] / select[0]:6.3f}"
+        )
 
 
 if __name__ == "__main__":

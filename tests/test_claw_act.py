@@ -14,13 +14,11 @@ import subprocess
 import sys
 from pathlib import Path
 
+import lerobot_policy_claw  # noqa: F401  (registers the types, as the CLIs do)
 import numpy as np
 import pytest
 import torch
 from conftest import run_cli
-from safetensors.torch import load_file
-
-import lerobot_policy_claw  # noqa: F401  (registers the types, as the CLIs do)
 from lerobot.configs.policies import PreTrainedConfig
 from lerobot.configs.types import FeatureType, NormalizationMode, PolicyFeature
 from lerobot.datasets.lerobot_dataset import LeRobotDataset, LeRobotDatasetMetadata
@@ -29,6 +27,7 @@ from lerobot.policies.act.modeling_act import ACTPolicy
 from lerobot.policies.factory import get_policy_class, make_policy, make_pre_post_processors
 from lerobot_policy_claw.configuration_claw_act import ClawActConfig
 from lerobot_policy_claw.modeling_claw_act import CheckpointMismatchError, ClawActPolicy
+from safetensors.torch import load_file
 
 CAMERA = "observation.images.front"
 TINY_ACT = [
@@ -43,8 +42,16 @@ TINY_ACT = [
     "--policy.pretrained_backbone_weights=null",
 ]
 TINY_KW = dict(
-    dim_model=32, dim_feedforward=64, n_heads=2, n_encoder_layers=1, n_decoder_layers=1,
-    n_vae_encoder_layers=1, chunk_size=4, n_action_steps=4, pretrained_backbone_weights=None, device="cpu",
+    dim_model=32,
+    dim_feedforward=64,
+    n_heads=2,
+    n_encoder_layers=1,
+    n_decoder_layers=1,
+    n_vae_encoder_layers=1,
+    chunk_size=4,
+    n_action_steps=4,
+    pretrained_backbone_weights=None,
+    device="cpu",
 )
 RUN = ["--policy.device=cpu", "--wandb.enable=false", "--num_workers=0", "--dataset.video_backend=pyav"]
 LOG_LINE = re.compile(r"step:(\d+) .*?\bloss:([0-9.]+).*?l1_loss:([0-9.]+)")
@@ -54,8 +61,16 @@ def train(dataset: tuple[str, Path], output_dir: Path, *args: str, steps: int, c
     repo_id, root = dataset
     return run_cli(
         [
-            "lerobot-train", f"--dataset.repo_id={repo_id}", f"--dataset.root={root}", *RUN, f"--steps={steps}",
-            "--batch_size=8", "--log_freq=2", f"--save_freq={steps}", f"--output_dir={output_dir}", *args,
+            "lerobot-train",
+            f"--dataset.repo_id={repo_id}",
+            f"--dataset.root={root}",
+            *RUN,
+            f"--steps={steps}",
+            "--batch_size=8",
+            "--log_freq=2",
+            f"--save_freq={steps}",
+            f"--output_dir={output_dir}",
+            *args,
         ],
         timeout=600,
         check=check,
@@ -111,7 +126,9 @@ def load_with_processors(path: Path | str):
     cfg = PreTrainedConfig.from_pretrained(path)
     policy = get_policy_class(cfg.type).from_pretrained(path)
     pre, post = make_pre_post_processors(
-        policy.config, pretrained_path=str(path), preprocessor_overrides={"device_processor": {"device": "cpu"}}
+        policy.config,
+        pretrained_path=str(path),
+        preprocessor_overrides={"device_processor": {"device": "cpu"}},
     )
     return policy, pre, post
 
@@ -132,8 +149,12 @@ def pretrain_run(latent_dataset, tmp_path_factory):
 def finetune_run(pretrain_run, block_world_with_actions, tmp_path_factory):
     out = tmp_path_factory.mktemp("claw_act") / "finetune"
     proc = train(
-        block_world_with_actions, out, f"--policy.path={pretrain_run[0]}", "--policy.stage=finetune",
-        "--policy.optimizer_lr=1e-3", steps=20,
+        block_world_with_actions,
+        out,
+        f"--policy.path={pretrain_run[0]}",
+        "--policy.stage=finetune",
+        "--policy.optimizer_lr=1e-3",
+        steps=20,
     )
     return checkpoint(out), proc
 
@@ -141,7 +162,9 @@ def finetune_run(pretrain_run, block_world_with_actions, tmp_path_factory):
 @pytest.fixture(scope="module")
 def scratch_run(block_world_with_actions, tmp_path_factory):
     out = tmp_path_factory.mktemp("claw_act") / "scratch"
-    proc = train(block_world_with_actions, out, "--policy.type=claw_act", "--policy.stage=scratch", *TINY_ACT, steps=2)
+    proc = train(
+        block_world_with_actions, out, "--policy.type=claw_act", "--policy.stage=scratch", *TINY_ACT, steps=2
+    )
     return checkpoint(out), proc
 
 
@@ -158,7 +181,9 @@ def test_registration_and_stage_defaults():
     finetune = ClawActConfig(stage="finetune")
     assert finetune.normalization_mapping["ACTION"] is NormalizationMode.MEAN_STD and finetune.backbone_frozen
     scratch = ClawActConfig(stage="scratch")
-    assert scratch.normalization_mapping["ACTION"] is NormalizationMode.MEAN_STD and not scratch.backbone_frozen
+    assert (
+        scratch.normalization_mapping["ACTION"] is NormalizationMode.MEAN_STD and not scratch.backbone_frozen
+    )
     assert ClawActConfig(stage="scratch", freeze_backbone=True).backbone_frozen
     with pytest.raises(ValueError, match="--policy.stage must be one of pretrain, finetune, scratch"):
         ClawActConfig(stage="pretraining")
@@ -169,8 +194,11 @@ def tiny_config(stage: str, action_dim: int, with_state: bool, **kw) -> ClawActC
     if with_state:
         inputs["observation.state"] = PolicyFeature(FeatureType.STATE, (2,))
     return ClawActConfig(
-        stage=stage, input_features=inputs, output_features={"action": PolicyFeature(FeatureType.ACTION, (action_dim,))},
-        **TINY_KW, **kw,
+        stage=stage,
+        input_features=inputs,
+        output_features={"action": PolicyFeature(FeatureType.ACTION, (action_dim,))},
+        **TINY_KW,
+        **kw,
     )
 
 
@@ -181,8 +209,11 @@ def test_image_only_batch_works_where_act_fails():
         "action": torch.nn.functional.normalize(torch.randn(2, 4, 32), dim=-1),
         "action_is_pad": torch.zeros(2, 4, dtype=torch.bool),
     }
-    act_cfg = ACTConfig(input_features=tiny_config("pretrain", 32, False).input_features,
-                        output_features=tiny_config("pretrain", 32, False).output_features, **TINY_KW)
+    act_cfg = ACTConfig(
+        input_features=tiny_config("pretrain", 32, False).input_features,
+        output_features=tiny_config("pretrain", 32, False).output_features,
+        **TINY_KW,
+    )
     with pytest.raises(KeyError, match="observation.state"):
         ACTPolicy(act_cfg).forward(batch)  # LeRobot 0.6.1's limitation that claw_act handles
     policy = ClawActPolicy(tiny_config("pretrain", 32, False))
@@ -227,7 +258,9 @@ def test_finetune_swaps_heads_freezes_encoder_and_switches_normalisation(pretrai
     before, after = load_file(pre_ckpt / "model.safetensors"), load_file(ft_ckpt / "model.safetensors")
 
     # Heads for the robot's 2-d action, state input from the robot dataset (no flag needed).
-    assert before["model.action_head.weight"].shape == (32, 32) and after["model.action_head.weight"].shape == (2, 32)
+    assert before["model.action_head.weight"].shape == (32, 32) and after[
+        "model.action_head.weight"
+    ].shape == (2, 32)
     assert after["model.vae_encoder_action_input_proj.weight"].shape == (32, 2)
     assert after["model.encoder_robot_state_input_proj.weight"].shape == (32, 2)
     assert "model.encoder_robot_state_input_proj.weight" not in before
@@ -238,7 +271,9 @@ def test_finetune_swaps_heads_freezes_encoder_and_switches_normalisation(pretrai
     assert len(backbone) > 50
     for key in backbone:
         assert torch.equal(before[key], after[key]), key
-    assert not torch.equal(before["model.encoder.layers.0.linear1.weight"], after["model.encoder.layers.0.linear1.weight"])
+    assert not torch.equal(
+        before["model.encoder.layers.0.linear1.weight"], after["model.encoder.layers.0.linear1.weight"]
+    )
 
     config = json.loads((ft_ckpt / "config.json").read_text())
     assert config["stage"] == "finetune" and config["normalization_mapping"]["ACTION"] == "MEAN_STD"
@@ -250,7 +285,9 @@ def test_finetune_swaps_heads_freezes_encoder_and_switches_normalisation(pretrai
     assert post_cfg["steps"][0]["config"]["norm_map"]["ACTION"] == "MEAN_STD"
 
     losses = logged_losses(proc)
-    assert np.mean([loss for _, loss, _ in losses[-2:]]) < 0.8 * np.mean([loss for _, loss, _ in losses[:2]]), losses
+    assert np.mean([loss for _, loss, _ in losses[-2:]]) < 0.8 * np.mean(
+        [loss for _, loss, _ in losses[:2]]
+    ), losses
 
 
 def test_finetune_backbone_gets_no_gradients_and_is_not_optimised(pretrain_run, block_world_with_actions):
@@ -267,8 +304,10 @@ def test_finetune_backbone_gets_no_gradients_and_is_not_optimised(pretrain_run, 
     assert id(policy.model.action_head.weight) in optimised
 
     batch = {
-        CAMERA: torch.rand(2, 3, 64, 64), "observation.state": torch.rand(2, 2),
-        "action": torch.randn(2, 4, 2), "action_is_pad": torch.zeros(2, 4, dtype=torch.bool),
+        CAMERA: torch.rand(2, 3, 64, 64),
+        "observation.state": torch.rand(2, 2),
+        "action": torch.randn(2, 4, 2),
+        "action_is_pad": torch.zeros(2, 4, dtype=torch.bool),
     }
     loss, _ = policy.forward(batch)
     loss.backward()
@@ -295,7 +334,9 @@ def test_round_trip_folder_and_offline_hub_cache(finetune_run, tmp_path):
     again = tmp_path / "resaved"
     policy.save_pretrained(again)
     reloaded = ClawActPolicy.from_pretrained(again)
-    assert reloaded.config.stage == "finetune" and reloaded.config.input_features == policy.config.input_features
+    assert (
+        reloaded.config.stage == "finetune" and reloaded.config.input_features == policy.config.input_features
+    )
     for key, value in reloaded.state_dict().items():
         assert torch.equal(value, saved[key]), key
 
@@ -318,15 +359,22 @@ def test_round_trip_folder_and_offline_hub_cache(finetune_run, tmp_path):
     env = {k: v for k, v in os.environ.items() if k not in ("HF_HUB_CACHE", "HUGGINGFACE_HUB_CACHE")}
     env.update(HF_HOME=str(home), HF_HUB_OFFLINE="1")
     proc = subprocess.run(
-        [sys.executable, "-c", script, str(ckpt / "model.safetensors")], env=env, capture_output=True, text=True, timeout=300
+        [sys.executable, "-c", script, str(ckpt / "model.safetensors")],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=300,
     )
     assert proc.returncode == 0, proc.stderr[-3000:]
     assert "OK finetune (2,)" in proc.stdout
 
 
 def save_plain_act(path: Path) -> Path:
-    cfg = ACTConfig(input_features=tiny_config("scratch", 2, False).input_features,
-                    output_features={"action": PolicyFeature(FeatureType.ACTION, (2,))}, **TINY_KW)
+    cfg = ACTConfig(
+        input_features=tiny_config("scratch", 2, False).input_features,
+        output_features={"action": PolicyFeature(FeatureType.ACTION, (2,))},
+        **TINY_KW,
+    )
     ACTPolicy(cfg).save_pretrained(path)
     return path
 
@@ -352,14 +400,26 @@ def test_mismatched_checkpoints_fail_clearly(tmp_path, pretrain_run, scratch_run
 
     # Through lerobot-train: a plain ACT checkpoint as the pretrain source of a finetune.
     proc = train(
-        block_world_with_actions, tmp_path / "bad_ft", "--policy.type=claw_act", "--policy.stage=finetune",
-        f"--policy.pretrained_path={act_dir}", *TINY_ACT, steps=2, check=False,
+        block_world_with_actions,
+        tmp_path / "bad_ft",
+        "--policy.type=claw_act",
+        "--policy.stage=finetune",
+        f"--policy.pretrained_path={act_dir}",
+        *TINY_ACT,
+        steps=2,
+        check=False,
     )
-    assert proc.returncode != 0 and "plain LeRobot 'act' checkpoint" in proc.stderr and str(act_dir) in proc.stderr
+    assert (
+        proc.returncode != 0
+        and "plain LeRobot 'act' checkpoint" in proc.stderr
+        and str(act_dir) in proc.stderr
+    )
 
     # A claw_act checkpoint of the wrong stage: fine-tuning from the scratch baseline.
     scratch_cfg = tiny_config("finetune", 2, True, pretrained_path=scratch_run[0])
-    with pytest.raises(CheckpointMismatchError, match="starts from a claw_act \\*pretrain\\* checkpoint.*'scratch'"):
+    with pytest.raises(
+        CheckpointMismatchError, match="starts from a claw_act \\*pretrain\\* checkpoint.*'scratch'"
+    ):
         ClawActPolicy.from_pretrained(scratch_run[0], config=scratch_cfg)
     # A pretrain checkpoint on robot actions without --policy.stage=finetune.
     with pytest.raises(CheckpointMismatchError, match="add --policy.stage=finetune"):
@@ -377,7 +437,9 @@ def test_scratch_trains_everything_on_robot_actions(scratch_run):
     total = int(re.search(r"num_total_params=(\d+)", proc.stderr + proc.stdout).group(1))
     assert learnable == total
     policy = ClawActPolicy.from_pretrained(ckpt)
-    assert policy.model.action_head.weight.shape == (2, 32) and type(policy.model.action_head) is torch.nn.Linear
+    assert (
+        policy.model.action_head.weight.shape == (2, 32) and type(policy.model.action_head) is torch.nn.Linear
+    )
 
 
 def make_ur5_like_dataset(root: Path, repo_id: str = "local/ur5_like") -> tuple[str, Path]:
@@ -395,8 +457,14 @@ def make_ur5_like_dataset(root: Path, repo_id: str = "local/ur5_like") -> tuple[
         episode = render_block_world(rng, 16, 64)
         for t in range(16):
             state = rng.uniform(-1, 1, 7).astype(np.float32)
-            dataset.add_frame({CAMERA: episode.frames[t], "observation.state": state,
-                               "action": np.tanh(state[:4]).astype(np.float32), "task": "push the duck"})
+            dataset.add_frame(
+                {
+                    CAMERA: episode.frames[t],
+                    "observation.state": state,
+                    "action": np.tanh(state[:4]).astype(np.float32),
+                    "task": "push the duck",
+                }
+            )
         dataset.save_episode()
     dataset.finalize()
     return repo_id, root
@@ -408,9 +476,16 @@ def test_finetuned_policy_runs_in_lerobot_eval_on_claw_ur5(pretrain_run, tmp_pat
     out = tmp_path / "eval"
     run_cli(
         [
-            "lerobot-eval", f"--policy.path={checkpoint(tmp_path / 'ft')}", "--env.type=claw_ur5", "--env.task=push_duck",
-            "--env.episode_length=6", "--eval.n_episodes=1", "--eval.batch_size=1", "--eval.use_async_envs=false",
-            "--policy.device=cpu", f"--output_dir={out}",
+            "lerobot-eval",
+            f"--policy.path={checkpoint(tmp_path / 'ft')}",
+            "--env.type=claw_ur5",
+            "--env.task=push_duck",
+            "--env.episode_length=6",
+            "--eval.n_episodes=1",
+            "--eval.batch_size=1",
+            "--eval.use_async_envs=false",
+            "--policy.device=cpu",
+            f"--output_dir={out}",
         ],
         timeout=600,
     )

@@ -7,14 +7,11 @@ import json
 import re
 from pathlib import Path
 
+import lerobot_policy_claw  # noqa: F401
 import numpy as np
 import pandas as pd
 import pytest
 import torch
-from conftest import cli, run_cli
-
-import lerobot_policy_claw  # noqa: F401
-from lerobot.datasets.lerobot_dataset import LeRobotDataset
 from claw_dataset_tools.relabel_lib import (
     METADATA_FILE,
     RelabelError,
@@ -23,6 +20,8 @@ from claw_dataset_tools.relabel_lib import (
     shard_episodes,
     target_indices,
 )
+from conftest import cli, run_cli
+from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
 CAMERA = "observation.images.front"
 STRIDE = 2
@@ -35,8 +34,16 @@ def save_tiny_claw(path: Path, stride: int = STRIDE) -> Path:
 
     torch.manual_seed(0)
     cfg = ClawConfig(
-        preset="small", device="cpu", frame_stride=stride, lam_dim=32, lam_depth=1, lam_heads=2, wm_dim=32,
-        wm_depth=2, wm_heads=2, input_features={CAMERA: PolicyFeature(FeatureType.VISUAL, (3, 64, 64))},
+        preset="small",
+        device="cpu",
+        frame_stride=stride,
+        lam_dim=32,
+        lam_depth=1,
+        lam_heads=2,
+        wm_dim=32,
+        wm_depth=2,
+        wm_heads=2,
+        input_features={CAMERA: PolicyFeature(FeatureType.VISUAL, (3, 64, 64))},
     )
     policy = ClawPolicy(cfg)
     # A random LAM maps every pair to nearly the same latent; spreading the action head makes the
@@ -57,9 +64,17 @@ def relabel_cli(dataset, ckpt: Path, out: Path, *extra: str):
     repo_id, root = dataset
     return run_cli(
         [
-            "claw-relabel", f"--dataset.repo_id={repo_id}", f"--dataset.root={root}", f"--policy.path={ckpt}",
-            "--output_repo_id=local/relabelled", f"--output_root={out}", "--device=cpu", "--num_workers=0",
-            "--batch_size=16", "--window=10", *extra,
+            "claw-relabel",
+            f"--dataset.repo_id={repo_id}",
+            f"--dataset.root={root}",
+            f"--policy.path={ckpt}",
+            "--output_repo_id=local/relabelled",
+            f"--output_root={out}",
+            "--device=cpu",
+            "--num_workers=0",
+            "--batch_size=16",
+            "--window=10",
+            *extra,
         ],
         timeout=300,
     )
@@ -85,7 +100,10 @@ def expected_latents(dataset, ckpt: Path) -> np.ndarray:
     ds = LeRobotDataset(dataset[0], root=dataset[1], video_backend="pyav")
     out = []
     for ep in range(ds.meta.total_episodes):
-        start, stop = int(ds.meta.episodes[ep]["dataset_from_index"]), int(ds.meta.episodes[ep]["dataset_to_index"])
+        start, stop = (
+            int(ds.meta.episodes[ep]["dataset_from_index"]),
+            int(ds.meta.episodes[ep]["dataset_to_index"]),
+        )
         frames = torch.stack([ds[i][CAMERA] for i in range(start, stop)])  # (L, 3, H, W)
         tgt = target_indices(stop - start, STRIDE)
         pairs = torch.stack([frames, frames[torch.as_tensor(tgt)]], dim=1)  # (L, 2, 3, H, W)
@@ -105,7 +123,9 @@ def test_output_shapes_norms_stats_metadata(relabelled, block_world_with_actions
 
     latents = parquet_column(out, "action")
     np.testing.assert_allclose(np.linalg.norm(latents, axis=1), 1.0, atol=1e-5)
-    np.testing.assert_array_equal(parquet_column(out, "original_action"), parquet_column(block_world_with_actions[1], "action"))
+    np.testing.assert_array_equal(
+        parquet_column(out, "original_action"), parquet_column(block_world_with_actions[1], "action")
+    )
 
     stats = json.loads((out / "meta" / "stats.json").read_text())
     np.testing.assert_allclose(stats["action"]["mean"], latents.mean(0), atol=1e-5)
@@ -113,11 +133,15 @@ def test_output_shapes_norms_stats_metadata(relabelled, block_world_with_actions
     assert len(stats["original_action"]["mean"]) == 2
 
     record = json.loads((out / METADATA_FILE).read_text())
-    assert record["lam"]["sha256"] == hashlib.sha256((claw_ckpt / "model.safetensors").read_bytes()).hexdigest()
+    assert (
+        record["lam"]["sha256"] == hashlib.sha256((claw_ckpt / "model.safetensors").read_bytes()).hexdigest()
+    )
     assert record["lam"]["config"] == json.loads((claw_ckpt / "config.json").read_text())
     assert record["lam"]["path"] == str(claw_ckpt.resolve()) and record["lam"]["source"] == "local"
     assert record["frame_stride"] == STRIDE and record["camera_key"] == CAMERA
-    assert record["episode_end"] == "clamp_to_last_frame" and record["original_action_key"] == "original_action"
+    assert (
+        record["episode_end"] == "clamp_to_last_frame" and record["original_action_key"] == "original_action"
+    )
     assert not out.with_name(out.name + ".claw_relabel_work").exists()  # side files removed after success
 
 
@@ -139,7 +163,12 @@ def test_sharding_covers_every_episode_once():
         assert sorted(e for s in shards for e in s) == episodes
         assert max(map(len, shards)) - min(map(len, shards)) <= 1
     windows = make_windows({0: 24, 1: 5}, [0, 1], window=10)
-    assert [(w.episode, w.start, w.stop) for w in windows] == [(0, 0, 10), (0, 10, 20), (0, 20, 24), (1, 0, 5)]
+    assert [(w.episode, w.start, w.stop) for w in windows] == [
+        (0, 0, 10),
+        (0, 10, 20),
+        (0, 20, 24),
+        (1, 0, 5),
+    ]
     with pytest.raises(ValueError):
         shard_episodes(episodes, 2, 2)
 
@@ -150,8 +179,18 @@ class Interrupted(RuntimeError):
 
 def test_resume_after_interruption_gives_the_same_result(block_world_dataset, claw_ckpt, tmp_path):
     repo_id, root = block_world_dataset
-    kwargs = dict(repo_id=repo_id, root=root, policy_path=str(claw_ckpt), output_repo_id="local/resumed",
-                  device="cpu", num_workers=0, batch_size=8, window=10, save_every=8, progress=False)
+    kwargs = dict(
+        repo_id=repo_id,
+        root=root,
+        policy_path=str(claw_ckpt),
+        output_repo_id="local/resumed",
+        device="cpu",
+        num_workers=0,
+        batch_size=8,
+        window=10,
+        save_every=8,
+        progress=False,
+    )
     clean = relabel_dataset(output_root=tmp_path / "clean", **kwargs)
 
     def stop_after_two(_: int, calls=[]) -> None:  # noqa: B006  (call counter)
@@ -171,7 +210,9 @@ def test_resume_after_interruption_gives_the_same_result(block_world_dataset, cl
     relabel_dataset(output_root=out, on_flush=computed.append, **kwargs)
     assert 0 < computed[-1] < 96  # only the rest was computed
     np.testing.assert_allclose(parquet_column(out, "action"), parquet_column(clean, "action"), atol=1e-6)
-    assert "original_action" not in LeRobotDataset("local/resumed", root=out).meta.features  # action-free input
+    assert (
+        "original_action" not in LeRobotDataset("local/resumed", root=out).meta.features
+    )  # action-free input
 
     with pytest.raises(RelabelError, match="already exists"):
         relabel_dataset(output_root=out, **kwargs)
@@ -182,14 +223,26 @@ def test_two_processes_match_one(relabelled, block_world_with_actions, claw_ckpt
     out = tmp_path / "two_ranks"
     run_cli(
         [
-            "torchrun", "--standalone", "--nproc_per_node", "2", cli("claw-relabel"),
-            f"--dataset.repo_id={repo_id}", f"--dataset.root={root}", f"--policy.path={claw_ckpt}",
-            "--output_repo_id=local/two_ranks", f"--output_root={out}", "--device=cpu", "--num_workers=0",
-            "--batch_size=16", "--window=10",
+            "torchrun",
+            "--standalone",
+            "--nproc_per_node",
+            "2",
+            cli("claw-relabel"),
+            f"--dataset.repo_id={repo_id}",
+            f"--dataset.root={root}",
+            f"--policy.path={claw_ckpt}",
+            "--output_repo_id=local/two_ranks",
+            f"--output_root={out}",
+            "--device=cpu",
+            "--num_workers=0",
+            "--batch_size=16",
+            "--window=10",
         ],
         timeout=300,
     )
-    np.testing.assert_allclose(parquet_column(out, "action"), parquet_column(relabelled[0], "action"), atol=1e-6)
+    np.testing.assert_allclose(
+        parquet_column(out, "action"), parquet_column(relabelled[0], "action"), atol=1e-6
+    )
     assert json.loads((out / METADATA_FILE).read_text())["world_size"] == 2
 
 
@@ -200,39 +253,104 @@ def test_bad_inputs_fail_clearly(block_world_with_actions, claw_ckpt, tmp_path):
     from lerobot_policy_claw.modeling_claw_act import ClawActPolicy
 
     act_dir = tmp_path / "claw_act_ckpt"
-    ClawActPolicy(ClawActConfig(
-        input_features={CAMERA: PolicyFeature(FeatureType.VISUAL, (3, 64, 64))},
-        output_features={"action": PolicyFeature(FeatureType.ACTION, (32,))}, pretrained_backbone_weights=None,
-        dim_model=32, dim_feedforward=64, n_heads=2, n_encoder_layers=1, n_vae_encoder_layers=1, chunk_size=4,
-        n_action_steps=4, device="cpu",
-    )).save_pretrained(act_dir)
-    base = ["claw-relabel", f"--dataset.repo_id={repo_id}", f"--dataset.root={root}", "--output_repo_id=local/x",
-            "--device=cpu", "--num_workers=0"]
-    cases = [
-        ([f"--policy.path={act_dir}", f"--output_root={tmp_path / 'a'}"], r"is a 'claw_act' checkpoint; claw-relabel needs a `claw`"),
-        ([f"--policy.path={tmp_path / 'nowhere'}", f"--output_root={tmp_path / 'b'}"], r"neither a local folder nor a Hub model"),
-        ([f"--policy.path={claw_ckpt}", f"--output_root={tmp_path / 'c'}", "--camera_key=observation.images.wrist"],
-         r"'observation.images.wrist'.*not in --dataset.root"),
-        ([f"--policy.path={claw_ckpt}", f"--output_root={root}"], r"--output_root=.* already exists"),
-        ([f"--policy.path={claw_ckpt}"], r"--output_root is required"),
-        ([f"--policy.path={claw_ckpt}", f"--output_root={tmp_path / 'd'}", "--dtype=fp16"], r"--dtype=fp16: choose auto, bf16 or fp32"),
+    ClawActPolicy(
+        ClawActConfig(
+            input_features={CAMERA: PolicyFeature(FeatureType.VISUAL, (3, 64, 64))},
+            output_features={"action": PolicyFeature(FeatureType.ACTION, (32,))},
+            pretrained_backbone_weights=None,
+            dim_model=32,
+            dim_feedforward=64,
+            n_heads=2,
+            n_encoder_layers=1,
+            n_vae_encoder_layers=1,
+            chunk_size=4,
+            n_action_steps=4,
+            device="cpu",
+        )
+    ).save_pretrained(act_dir)
+    # Through the console script: exit status 2 and the message on stderr.
+    base = [
+        "claw-relabel",
+        f"--dataset.repo_id={repo_id}",
+        f"--dataset.root={root}",
+        "--output_repo_id=local/x",
+        "--device=cpu",
+        "--num_workers=0",
     ]
-    for args, message in cases:
+    cli_cases = [
+        (
+            [f"--policy.path={act_dir}", f"--output_root={tmp_path / 'a'}"],
+            r"is a 'claw_act' checkpoint; claw-relabel needs a `claw`",
+        ),
+        ([f"--policy.path={claw_ckpt}"], r"--output_root is required"),
+    ]
+    for args, message in cli_cases:
         proc = run_cli([*base, *args], check=False, timeout=120)
         assert proc.returncode == 2, (args, proc.stderr[-2000:])
         assert re.search(message, proc.stderr), (message, proc.stderr[-2000:])
+
+    # The same checks in the library (what the CLI calls), without a process start each.
+    common = {
+        "repo_id": repo_id,
+        "root": root,
+        "output_repo_id": "local/x",
+        "device": "cpu",
+        "progress": False,
+    }
+    lib_cases = [
+        (
+            {"policy_path": str(tmp_path / "nowhere"), "output_root": tmp_path / "b"},
+            "neither a local folder nor a Hub model",
+        ),
+        (
+            {
+                "policy_path": str(claw_ckpt),
+                "output_root": tmp_path / "c",
+                "camera_key": "observation.images.wrist",
+            },
+            r"'observation.images.wrist'.*not in --dataset.root",
+        ),
+        ({"policy_path": str(claw_ckpt), "output_root": root}, r"--output_root=.* already exists"),
+        (
+            {"policy_path": str(claw_ckpt), "output_root": tmp_path / "d", "dtype": "fp16"},
+            "--dtype=fp16: choose auto",
+        ),
+        (
+            {"policy_path": str(claw_ckpt), "output_root": tmp_path / "e", "root": tmp_path / "no_dataset"},
+            r"--dataset.root=.*no_dataset has no meta/info.json",
+        ),
+    ]
+    for kwargs, message in lib_cases:
+        with pytest.raises(RelabelError, match=message):
+            relabel_dataset(**{**common, **kwargs})
 
 
 def test_relabelled_dataset_trains_claw_act(relabelled, tmp_path):
     out, _ = relabelled
     proc = run_cli(
         [
-            "lerobot-train", "--dataset.repo_id=local/relabelled", f"--dataset.root={out}", "--dataset.video_backend=pyav",
-            "--policy.type=claw_act", "--policy.device=cpu", "--policy.pretrained_backbone_weights=null",
-            "--policy.dim_model=32", "--policy.dim_feedforward=64", "--policy.n_heads=2", "--policy.n_encoder_layers=1",
-            "--policy.n_decoder_layers=1", "--policy.n_vae_encoder_layers=1", "--policy.chunk_size=4",
-            "--policy.n_action_steps=4", "--wandb.enable=false", "--num_workers=0", "--steps=12", "--batch_size=8",
-            "--log_freq=2", "--save_freq=12", f"--output_dir={tmp_path / 'train'}",
+            "lerobot-train",
+            "--dataset.repo_id=local/relabelled",
+            f"--dataset.root={out}",
+            "--dataset.video_backend=pyav",
+            "--policy.type=claw_act",
+            "--policy.device=cpu",
+            "--policy.pretrained_backbone_weights=null",
+            "--policy.dim_model=32",
+            "--policy.dim_feedforward=64",
+            "--policy.n_heads=2",
+            "--policy.n_encoder_layers=1",
+            "--policy.n_decoder_layers=1",
+            "--policy.n_vae_encoder_layers=1",
+            "--policy.chunk_size=4",
+            "--policy.n_action_steps=4",
+            "--wandb.enable=false",
+            "--num_workers=0",
+            "--steps=12",
+            "--batch_size=8",
+            "--log_freq=2",
+            "--save_freq=12",
+            f"--output_dir={tmp_path / 'train'}",
         ],
         timeout=600,
     )
@@ -248,7 +366,9 @@ def test_image_datasets_are_read_through_lerobot(claw_ckpt, tmp_path):
 
     root = tmp_path / "image_world"
     features = {CAMERA: {"dtype": "image", "shape": (64, 64, 3), "names": ["height", "width", "channels"]}}
-    ds = LeRobotDataset.create(repo_id="local/image_world", fps=10, features=features, root=root, use_videos=False)
+    ds = LeRobotDataset.create(
+        repo_id="local/image_world", fps=10, features=features, root=root, use_videos=False
+    )
     rng = np.random.default_rng(0)
     for length in (6, 3):
         episode = render_block_world(rng, length, 64)
@@ -256,7 +376,36 @@ def test_image_datasets_are_read_through_lerobot(claw_ckpt, tmp_path):
             ds.add_frame({CAMERA: episode.frames[t], "task": "play"})
         ds.save_episode()
     ds.finalize()
-    out = relabel_dataset("local/image_world", root, str(claw_ckpt), "local/image_latents", tmp_path / "out",
-                          device="cpu", num_workers=0, batch_size=4, progress=False)
-    np.testing.assert_allclose(parquet_column(out, "action"), expected_latents(("local/image_world", root), claw_ckpt),
-                               atol=2e-5)
+    out = relabel_dataset(
+        "local/image_world",
+        root,
+        str(claw_ckpt),
+        "local/image_latents",
+        tmp_path / "out",
+        device="cpu",
+        num_workers=0,
+        batch_size=4,
+        progress=False,
+    )
+    np.testing.assert_allclose(
+        parquet_column(out, "action"), expected_latents(("local/image_world", root), claw_ckpt), atol=2e-5
+    )
+
+    # bf16 autocast (what --dtype=auto picks on a bf16 GPU; forced here on the CPU): still unit norm,
+    # and close to the fp32 latents.
+    bf16 = relabel_dataset(
+        "local/image_world",
+        root,
+        str(claw_ckpt),
+        "local/image_latents_bf16",
+        tmp_path / "out_bf16",
+        device="cpu",
+        dtype="bf16",
+        num_workers=0,
+        batch_size=4,
+        progress=False,
+    )
+    z16, z32 = parquet_column(bf16, "action"), parquet_column(out, "action")
+    np.testing.assert_allclose(np.linalg.norm(z16, axis=1), 1.0, atol=1e-5)
+    assert (z16 * z32).sum(axis=1).min() > 0.99
+    assert json.loads((bf16 / METADATA_FILE).read_text())["autocast"] == "bf16"

@@ -18,7 +18,6 @@ Then pretrain: `lerobot-train --policy.type=claw_act --dataset.repo_id=local/pla
 --dataset.root=data/play_latents ...` (docs/claw_act.md, docs/relabel.md).
 """
 
-
 import logging
 import sys
 from dataclasses import dataclass, field

@@ -93,7 +93,9 @@ def resolve_checkpoint_file(path: str, filename: str, revision: str | None = Non
     if Path(path).is_dir():
         file = Path(path) / filename
         if not file.is_file():
-            raise RelabelError(f"--policy.path={path}: no {filename} in that folder (expected a pretrained_model folder)")
+            raise RelabelError(
+                f"--policy.path={path}: no {filename} in that folder (expected a pretrained_model folder)"
+            )
         return file
     from huggingface_hub import hf_hub_download
 
@@ -150,7 +152,9 @@ def read_frame_table(root: Path) -> pd.DataFrame:
     """
     files = sorted((root / "data").glob("*/*.parquet"))
     if not files:
-        raise RelabelError(f"--dataset.root={root}: no data/*/*.parquet files; is it a LeRobotDataset v3 folder?")
+        raise RelabelError(
+            f"--dataset.root={root}: no data/*/*.parquet files; is it a LeRobotDataset v3 folder?"
+        )
     frames = [pd.read_parquet(f) for f in files]
     return pd.concat(frames, ignore_index=True)
 
@@ -158,23 +162,36 @@ def read_frame_table(root: Path) -> pd.DataFrame:
 class WindowFrames(torch.utils.data.Dataset):
     """Decodes the frames a window needs (uint8, channels first) with LeRobot's decoders."""
 
-    def __init__(self, repo_id: str, root: Path, camera_key: str, windows: list[Window], table: pd.DataFrame,
-                 stride: int, video_backend: str | None, tolerance_s: float):
-        from lerobot.datasets.lerobot_dataset import LeRobotDatasetMetadata
-
-        self.repo_id, self.root, self.camera_key = repo_id, root, camera_key
+    def __init__(
+        self,
+        meta,
+        camera_key: str,
+        windows: list[Window],
+        table: pd.DataFrame,
+        stride: int,
+        video_backend: str | None,
+        tolerance_s: float,
+    ):
+        """`meta` is the dataset's `LeRobotDatasetMetadata` (read here, not kept: workers get plain data)."""
+        self.repo_id, self.root, self.camera_key = meta.repo_id, Path(meta.root), camera_key
         self.windows, self.stride = windows, stride
         self.video_backend, self.tolerance_s = video_backend, tolerance_s
-        meta = LeRobotDatasetMetadata(repo_id, root=root)
+        root = self.root
         self.is_video = camera_key in meta.video_keys
         by_episode = table.groupby("episode_index")
-        self.timestamps = {ep: np.asarray(g.sort_values("frame_index")["timestamp"], dtype=np.float64) for ep, g in by_episode}
+        self.timestamps = {
+            ep: np.asarray(g.sort_values("frame_index")["timestamp"], dtype=np.float64)
+            for ep, g in by_episode
+        }
         self.rows = {ep: np.asarray(g.sort_values("frame_index")["index"]) for ep, g in by_episode}
         self.video = {}
         if self.is_video:
             for ep in {w.episode for w in windows}:
                 info = meta.episodes[int(ep)]
-                self.video[ep] = (root / meta.get_video_file_path(int(ep), camera_key), info[f"videos/{camera_key}/from_timestamp"])
+                self.video[ep] = (
+                    root / meta.get_video_file_path(int(ep), camera_key),
+                    info[f"videos/{camera_key}/from_timestamp"],
+                )
         self._dataset = None  # image datasets: opened lazily in each worker
 
     def __len__(self) -> int:
@@ -198,7 +215,9 @@ class WindowFrames(torch.utils.data.Dataset):
 
                 self._dataset = LeRobotDataset(self.repo_id, root=self.root)
             rows = self.rows[w.episode][first : last + 1]
-            frames = torch.stack([(self._dataset[int(r)][self.camera_key] * 255).round().to(torch.uint8) for r in rows])
+            frames = torch.stack(
+                [(self._dataset[int(r)][self.camera_key] * 255).round().to(torch.uint8) for r in rows]
+            )
         return {"index": i, "frames": frames}  # (n, 3, H, W) uint8
 
 
@@ -267,14 +286,18 @@ def resolve_dtype(dtype: str, device: torch.device) -> torch.dtype | None:
 def encode_pairs(policy, prev: torch.Tensor, nxt: torch.Tensor, autocast: torch.dtype | None) -> torch.Tensor:
     """(B, 3, H, W) uint8 pairs → (B, D) float32 unit-norm latents."""
     device = next(policy.parameters()).device
-    frames = torch.stack([prev, nxt], dim=1).to(device, non_blocking=True).float().div_(255.0)  # (B, 2, 3, H, W)
+    frames = (
+        torch.stack([prev, nxt], dim=1).to(device, non_blocking=True).float().div_(255.0)
+    )  # (B, 2, 3, H, W)
     with torch.autocast(device.type, dtype=autocast or torch.float32, enabled=autocast is not None):
         z = policy.encode_latent_actions(frames)[:, 0]  # (B, D)
     # bf16 rounding moves the norm by ~1e-3; the targets must be on the sphere.
     return F.normalize(z.float(), dim=-1).cpu()
 
 
-def iterate_pairs(loader, windows: list[Window], stride: int) -> Iterator[tuple[Window, torch.Tensor, torch.Tensor]]:
+def iterate_pairs(
+    loader, windows: list[Window], stride: int
+) -> Iterator[tuple[Window, torch.Tensor, torch.Tensor]]:
     """(window, o_t, o_target) per window, from decoded window frames."""
     for item in loader:
         w = windows[int(item["index"])]
@@ -285,14 +308,25 @@ def iterate_pairs(loader, windows: list[Window], stride: int) -> Iterator[tuple[
 
 
 def compute_latents(
-    policy, frames: WindowFrames, store: LatentStore, batch_size: int, autocast: torch.dtype | None,
-    num_workers: int = 0, flush_pairs: int = 4096, progress: bool = True, desc: str = "claw-relabel",
+    policy,
+    frames: WindowFrames,
+    store: LatentStore,
+    batch_size: int,
+    autocast: torch.dtype | None,
+    num_workers: int = 0,
+    flush_pairs: int = 4096,
+    progress: bool = True,
+    desc: str = "claw-relabel",
     on_flush: Callable[[int], None] | None = None,
 ) -> int:
     """Runs the LAM over every window of `frames`, batching pairs across windows; returns pairs done."""
     windows = frames.windows
     loader = torch.utils.data.DataLoader(
-        frames, batch_size=None, shuffle=False, num_workers=num_workers, prefetch_factor=4 if num_workers else None,
+        frames,
+        batch_size=None,
+        shuffle=False,
+        num_workers=num_workers,
+        prefetch_factor=4 if num_workers else None,
         persistent_workers=False,
     )
     total = sum(w.stop - w.start for w in windows)
@@ -375,14 +409,19 @@ def assemble(table: pd.DataFrame, windows: list[Window], stored: dict[str, np.nd
 
 
 def write_dataset(
-    repo_id: str, root: Path, table: pd.DataFrame, latents: np.ndarray, output_repo_id: str, staging: Path,
+    source, table: pd.DataFrame, latents: np.ndarray, output_repo_id: str, staging: Path
 ) -> None:
-    """Derived dataset at `staging`: `action` = latents, old `action` → `original_action`, fresh stats."""
-    from lerobot.datasets import dataset_tools
-    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+    """Derived dataset of `source` (a `LeRobotDataset`) at `staging`.
 
-    source = LeRobotDataset(repo_id, root=root)
-    latent_info = {"dtype": "float32", "shape": (latents.shape[1],), "names": [f"z{i}" for i in range(latents.shape[1])]}
+    `action` = latents, the old `action` → `original_action`, statistics recomputed.
+    """
+    from lerobot.datasets import dataset_tools
+
+    latent_info = {
+        "dtype": "float32",
+        "shape": (latents.shape[1],),
+        "names": [f"z{i}" for i in range(latents.shape[1])],
+    }
     if LATENT_KEY in source.meta.features:
         # add_features refuses an existing name even when the same call removes it: two passes.
         info = dict(source.meta.features[LATENT_KEY])
@@ -391,13 +430,20 @@ def write_dataset(
         if first.exists():
             shutil.rmtree(first)
         moved = dataset_tools.modify_features(
-            source, add_features={ORIGINAL_ACTION_KEY: (original, info)}, remove_features=[LATENT_KEY],
-            output_dir=first, repo_id=output_repo_id,
+            source,
+            add_features={ORIGINAL_ACTION_KEY: (original, info)},
+            remove_features=[LATENT_KEY],
+            output_dir=first,
+            repo_id=output_repo_id,
         )
-        out = dataset_tools.add_features(moved, {LATENT_KEY: (latents, latent_info)}, output_dir=staging, repo_id=output_repo_id)
+        out = dataset_tools.add_features(
+            moved, {LATENT_KEY: (latents, latent_info)}, output_dir=staging, repo_id=output_repo_id
+        )
         shutil.rmtree(first)
     else:
-        out = dataset_tools.add_features(source, {LATENT_KEY: (latents, latent_info)}, output_dir=staging, repo_id=output_repo_id)
+        out = dataset_tools.add_features(
+            source, {LATENT_KEY: (latents, latent_info)}, output_dir=staging, repo_id=output_repo_id
+        )
     dataset_tools.recompute_stats(out)
 
 
@@ -431,11 +477,13 @@ def relabel_dataset(
     `on_flush(pairs_saved)` is called after each side-file write (progress hooks, tests).
     """
     from accelerate import PartialState
-    from lerobot.datasets.lerobot_dataset import LeRobotDatasetMetadata
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
     from lerobot.utils.constants import HF_LEROBOT_HOME
 
     if min(batch_size, window, save_every) < 1:
-        raise RelabelError(f"--batch_size={batch_size}, --window={window} and --save_every={save_every} must be >= 1")
+        raise RelabelError(
+            f"--batch_size={batch_size}, --window={window} and --save_every={save_every} must be >= 1"
+        )
     root = Path(root) if root is not None else HF_LEROBOT_HOME / repo_id
     output_root = Path(output_root)
     if output_root.exists():
@@ -449,8 +497,11 @@ def relabel_dataset(
     autocast = resolve_dtype(dtype, torch_device)
 
     if not (root / "meta" / "info.json").is_file():
-        raise RelabelError(f"--dataset.root={root} has no meta/info.json: point it at the LeRobotDataset folder")
-    meta = LeRobotDatasetMetadata(repo_id, root=root)
+        raise RelabelError(
+            f"--dataset.root={root} has no meta/info.json: point it at the LeRobotDataset folder"
+        )
+    source = LeRobotDataset(repo_id, root=root, video_backend=video_backend)
+    meta = source.meta
     identity = checkpoint_identity(policy_path, policy_revision)
     lam_config = identity["config"]
     camera = camera_key or lam_config.get("image_key") or (meta.camera_keys[0] if meta.camera_keys else None)
@@ -472,8 +523,12 @@ def relabel_dataset(
     all_windows = make_windows(lengths, sorted(lengths), window)
     mine = set(shard_episodes(sorted(lengths), state.process_index, state.num_processes))
     manifest = {
-        "sha256": identity["sha256"], "dataset_root": str(root.resolve()), "camera_key": camera, "frame_stride": stride,
-        "window": window, "total_frames": int(len(table)),
+        "sha256": identity["sha256"],
+        "dataset_root": str(root.resolve()),
+        "camera_key": camera,
+        "frame_stride": stride,
+        "window": window,
+        "total_frames": int(len(table)),
     }
     if state.is_main_process:
         check_manifest(work_dir, manifest)
@@ -483,11 +538,23 @@ def relabel_dataset(
     already = store.load()
     todo = [w for w in all_windows if w.episode in mine and w.key not in already]
     if already:
-        logger.info("claw-relabel: resuming, %d of %d windows already in %s", len(already), len(all_windows), work_dir)
-    frames = WindowFrames(repo_id, root, camera, todo, table, stride, video_backend, tolerance_s=1e-4)
+        logger.info(
+            "claw-relabel: resuming, %d of %d windows already in %s", len(already), len(all_windows), work_dir
+        )
+    frames = WindowFrames(meta, camera, todo, table, stride, video_backend, tolerance_s=1e-4)
     desc = f"claw-relabel rank {state.process_index}" if state.num_processes > 1 else "claw-relabel"
-    compute_latents(policy, frames, store, batch_size, autocast, num_workers=num_workers, flush_pairs=save_every,
-                    progress=progress, desc=desc, on_flush=on_flush)
+    compute_latents(
+        policy,
+        frames,
+        store,
+        batch_size,
+        autocast,
+        num_workers=num_workers,
+        flush_pairs=save_every,
+        progress=progress,
+        desc=desc,
+        on_flush=on_flush,
+    )
     state.wait_for_everyone()
 
     result = None
@@ -496,7 +563,7 @@ def relabel_dataset(
         staging = work_dir / "output"
         if staging.exists():
             shutil.rmtree(staging)  # a previous run died while writing; its latents are safe in latents/
-        write_dataset(repo_id, root, table, latents, output_repo_id, staging)
+        write_dataset(source, table, latents, output_repo_id, staging)
         record = {
             "format": 1,
             "lam": identity,

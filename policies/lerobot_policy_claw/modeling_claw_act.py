@@ -22,13 +22,13 @@ from pathlib import Path
 import numpy as np
 import torch
 import torch.nn.functional as F  # noqa: N812
-from safetensors.torch import load_file
-from torch import Tensor, nn
-
 from lerobot.configs import PreTrainedConfig
 from lerobot.policies.act.modeling_act import ACTPolicy
 from lerobot.utils.constants import ACTION, OBS_ENV_STATE, OBS_STATE
 from lerobot.utils.device_utils import resolve_safetensors_device
+from safetensors.torch import load_file
+from torch import Tensor, nn
+
 from lerobot_policy_claw.configuration_claw_act import ClawActConfig
 
 logger = logging.getLogger(__name__)
@@ -89,10 +89,20 @@ class ClawActPolicy(ACTPolicy):
             self.model.backbone.requires_grad_(False)
 
     @classmethod
-    def from_pretrained(cls, pretrained_name_or_path: str | Path, *, config: ClawActConfig | None = None, **kwargs):
+    def from_pretrained(
+        cls, pretrained_name_or_path: str | Path, *, config: ClawActConfig | None = None, **kwargs
+    ):
         """`PreTrainedPolicy.from_pretrained`, refusing non-claw_act checkpoints with a message naming them."""
         if config is None:
-            hub_keys = ("force_download", "resume_download", "proxies", "token", "cache_dir", "local_files_only", "revision")
+            hub_keys = (
+                "force_download",
+                "resume_download",
+                "proxies",
+                "token",
+                "cache_dir",
+                "local_files_only",
+                "revision",
+            )
             config = PreTrainedConfig.from_pretrained(
                 pretrained_name_or_path, **{k: kwargs[k] for k in hub_keys if k in kwargs}
             )
@@ -148,7 +158,11 @@ class ClawActPolicy(ACTPolicy):
             dropped = sorted(k for k in state if k not in kept)
             logger.info(
                 "claw_act finetune from %s: loaded %d tensors, re-initialised %d: %s; dropped from checkpoint: %s",
-                where, len(kept), len(reinit), reinit, dropped,
+                where,
+                len(kept),
+                len(reinit),
+                reinit,
+                dropped,
             )
             model.reinitialised_keys = reinit
             return model
@@ -170,7 +184,9 @@ class ClawActPolicy(ACTPolicy):
             )
             raise CheckpointMismatchError(
                 f"claw_act checkpoint {where} (stage {ckpt_stage}) does not fit the policy: "
-                + "; ".join(mismatched) + "." + hint
+                + "; ".join(mismatched)
+                + "."
+                + hint
             )
         missing, unexpected = model.load_state_dict(state, strict=strict)
         if missing or unexpected:

@@ -12,8 +12,8 @@ from __future__ import annotations
 from typing import Any
 
 import torch
-
 from lerobot.processor import PolicyAction, PolicyProcessorPipeline, make_default_pre_post_processors
+
 from lerobot_policy_claw.configuration_claw_act import ClawActConfig
 
 
