@@ -60,7 +60,11 @@ def forward_flops(cfg: dict, batch: int, c: int, adversarial: bool = True) -> fl
     patch_dim = cfg["patch_size"] ** 2 * 3
     # LAM: batch·c pairs, 1 + 2N tokens, dense attention.
     d, t = cfg["lam_dim"], 1 + 2 * n
-    lam = cfg["lam_depth"] * block_flops(t, d, t * t) + 2 * 2 * n * patch_dim * d + 2 * (d * d + d * cfg["latent_dim"])
+    lam = (
+        cfg["lam_depth"] * block_flops(t, d, t * t)
+        + 2 * 2 * n * patch_dim * d
+        + 2 * (d * d + d * cfg["latent_dim"])
+    )
     lam *= batch * c
     # U-ViT pass: prefix P = 1 + c (+ N with o_i), c frames of N noisy tokens.
     d, depth = cfg["wm_dim"], cfg["wm_depth"]
@@ -114,9 +118,15 @@ def main() -> None:
     parser.add_argument("--presets", nargs="+", default=["paper", "small"], choices=sorted(PRESETS))
     parser.add_argument("--dtypes", nargs="+", default=["fp32", "bf16"], choices=["fp32", "bf16"])
     parser.add_argument("--devices", nargs="+", default=None, help="default: cpu, plus cuda when available")
-    parser.add_argument("--batch-size", type=int, default=None, help="default: paper 2 / small 32 (quick: 1 / 8); x8 on cuda")
-    parser.add_argument("--steps", type=int, default=None, help="timed steps after one warm-up (default 2, quick 1)")
-    parser.add_argument("--threads", type=int, default=None, help="torch.set_num_threads (default: torch's choice)")
+    parser.add_argument(
+        "--batch-size", type=int, default=None, help="default: paper 2 / small 32 (quick: 1 / 8); x8 on cuda"
+    )
+    parser.add_argument(
+        "--steps", type=int, default=None, help="timed steps after one warm-up (default 2, quick 1)"
+    )
+    parser.add_argument(
+        "--threads", type=int, default=None, help="torch.set_num_threads (default: torch's choice)"
+    )
     args = parser.parse_args()
     if args.threads:
         torch.set_num_threads(args.threads)
@@ -126,7 +136,10 @@ def main() -> None:
     for device in devices:
         probe_n = 2048 if args.quick and device == "cpu" else (4096 if device == "cpu" else 8192)
         probe_s = 1.0 if args.quick else 3.0
-        peaks = {d: matmul_peak(dt, device, probe_n, probe_s) for d, dt in (("bf16", torch.bfloat16), ("fp32", torch.float32))}
+        peaks = {
+            d: matmul_peak(dt, device, probe_n, probe_s)
+            for d, dt in (("bf16", torch.bfloat16), ("fp32", torch.float32))
+        }
         print(f"[{device}] matmul peak {probe_n}^3: bf16 {peaks['bf16'] / 1e9:.0f} GFLOP/s, fp32 {peaks['fp32'] / 1e9:.0f} GFLOP/s"
               f"  (threads={torch.get_num_threads()})", flush=True)  # fmt: skip
         for preset in args.presets:
@@ -140,22 +153,35 @@ def main() -> None:
                 rate = flops / best
                 rows.append((device, preset, dtype, batch, best, statistics.median(times), rate,
                              rate / peaks["bf16"], rate / peaks["fp32"], counted / flops))  # fmt: skip
-                print(f"  {preset:5s} {dtype} batch {batch}: {best:.2f} s/step, {rate / 1e9:.0f} GFLOP/s", flush=True)
+                print(
+                    f"  {preset:5s} {dtype} batch {batch}: {best:.2f} s/step, {rate / 1e9:.0f} GFLOP/s",
+                    flush=True,
+                )
         # Probe again after the model runs: the machine may be shared, so report the larger peak.
         for d, dt in (("bf16", torch.bfloat16), ("fp32", torch.float32)):
             again = matmul_peak(dt, device, probe_n, probe_s)
             if again > peaks[d]:
-                print(f"[{device}] {d} peak re-measured higher: {again / 1e9:.0f} GFLOP/s; ratios below use it")
+                print(
+                    f"[{device}] {d} peak re-measured higher: {again / 1e9:.0f} GFLOP/s; ratios below use it"
+                )
                 for i, r in enumerate(rows):
                     if r[0] == device:
                         scale = peaks[d] / again
-                        rows[i] = (*r[:7], r[7] * scale, r[8], r[9]) if d == "bf16" else (*r[:8], r[8] * scale, r[9])
+                        rows[i] = (
+                            (*r[:7], r[7] * scale, r[8], r[9])
+                            if d == "bf16"
+                            else (*r[:8], r[8] * scale, r[9])
+                        )
                 peaks[d] = again
     print()
-    print("| device | preset | precision | batch | step s (best) | step s (median) | model GFLOP/s | / bf16 peak | / fp32 peak | flop_counter / analytic |")
+    print(
+        "| device | preset | precision | batch | step s (best) | step s (median) | model GFLOP/s | / bf16 peak | / fp32 peak | flop_counter / analytic |"
+    )
     print("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
     for device, preset, dtype, batch, best, med, rate, rb, rf, fc in rows:
-        print(f"| {device} | {preset} | {dtype} | {batch} | {best:.3f} | {med:.3f} | {rate / 1e9:.0f} | {rb:.2f} | {rf:.2f} | {fc:.2f} |")
+        print(
+            f"| {device} | {preset} | {dtype} | {batch} | {best:.3f} | {med:.3f} | {rate / 1e9:.0f} | {rb:.2f} | {rf:.2f} | {fc:.2f} |"
+        )
 
 
 if __name__ == "__main__":

@@ -13,9 +13,9 @@ from .vpsde import VPSDE
 
 __all__ = [
     "CLAW",
-    "CEMResult",
     "PRESETS",
     "VPSDE",
+    "CEMResult",
     "LatentActionModel",
     "UViT",
     "adversarial_weight",

@@ -29,7 +29,9 @@ class CLAW(nn.Module):
     def __init__(self, lam: LatentActionModel, world_model: UViT, sde: VPSDE | None = None):
         super().__init__()
         if lam.latent_dim != world_model.latent_dim:
-            raise ValueError(f"LAM latent_dim {lam.latent_dim} != world model latent_dim {world_model.latent_dim}")
+            raise ValueError(
+                f"LAM latent_dim {lam.latent_dim} != world model latent_dim {world_model.latent_dim}"
+            )
         if lam.image_size != world_model.image_size or lam.in_channels != world_model.in_channels:
             raise ValueError("LAM and world model must use the same image_size and in_channels")
         self.lam, self.world_model = lam, world_model
@@ -67,12 +69,16 @@ class CLAW(nn.Module):
         self._check_clip(frames)
         b, c = frames.shape[0], frames.shape[1] - 1
         if c > self.max_actions:
-            raise ValueError(f"clip has {c} transitions but the world model takes at most max_actions={self.max_actions}")
+            raise ValueError(
+                f"clip has {c} transitions but the world model takes at most max_actions={self.max_actions}"
+            )
         z = self.encode(frames)  # (B, c, latent)
         cond, x0 = frames[:, 0], frames[:, 1:]
         gen_device = generator.device if generator is not None else frames.device
         t = self.sde.sample_time(b, generator=generator, device=gen_device).to(frames.device)
-        noise = torch.randn(x0.shape, generator=generator, device=gen_device, dtype=x0.dtype).to(frames.device)
+        noise = torch.randn(x0.shape, generator=generator, device=gen_device, dtype=x0.dtype).to(
+            frames.device
+        )
         x_t = self.sde.add_noise(x0, t, noise)
         loss_cond = F.mse_loss(self.world_model(x_t, t, z, cond).float(), noise.float())
         if adversarial:
@@ -112,11 +118,15 @@ class CLAW(nn.Module):
         """
         b, c = z.shape[:2]
         if c > self.max_actions:
-            raise ValueError(f"predict takes at most max_actions={self.max_actions} latents; use rollout for {c}")
+            raise ValueError(
+                f"predict takes at most max_actions={self.max_actions} latents; use rollout for {c}"
+            )
         shape = (b, c, self.world_model.in_channels, self.world_model.image_size, self.world_model.image_size)
         if noise is None:
             gen_device = generator.device if generator is not None else first.device
-            noise = torch.randn(shape, generator=generator, device=gen_device, dtype=first.dtype).to(first.device)
+            noise = torch.randn(shape, generator=generator, device=gen_device, dtype=first.dtype).to(
+                first.device
+            )
         cond = first if with_cond else None
 
         def eps_fn(x: Tensor, t: Tensor) -> Tensor:

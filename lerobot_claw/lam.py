@@ -38,7 +38,9 @@ class LatentActionModel(nn.Module):
         self.action_token = nn.Parameter(torch.zeros(1, 1, dim))
         self.blocks = nn.ModuleList(Block(dim, heads, mlp_ratio) for _ in range(depth))
         self.norm = nn.LayerNorm(dim)
-        self.head = nn.Sequential(nn.Linear(dim, dim), nn.GELU(approximate="tanh"), nn.Linear(dim, latent_dim))
+        self.head = nn.Sequential(
+            nn.Linear(dim, dim), nn.GELU(approximate="tanh"), nn.Linear(dim, latent_dim)
+        )
         self.apply(init_weights)
         for p in (self.pos_spatial, self.pos_temporal, self.action_token):
             nn.init.trunc_normal_(p, std=0.02)
@@ -46,10 +48,14 @@ class LatentActionModel(nn.Module):
     def forward(self, o_prev: Tensor, o_next: Tensor) -> Tensor:
         """(B, C, H, W) x2 in [-1, 1] -> (B, latent_dim) with unit ℓ2 norm."""
         if o_prev.shape != o_next.shape:
-            raise ValueError(f"LAM frames must have the same shape, got {tuple(o_prev.shape)} and {tuple(o_next.shape)}")
+            raise ValueError(
+                f"LAM frames must have the same shape, got {tuple(o_prev.shape)} and {tuple(o_next.shape)}"
+            )
         expected = (self.in_channels, self.image_size, self.image_size)
         if tuple(o_prev.shape[1:]) != expected:
-            raise ValueError(f"LAM expects frames of shape (B, {expected}), got {tuple(o_prev.shape)}; resize first")
+            raise ValueError(
+                f"LAM expects frames of shape (B, {expected}), got {tuple(o_prev.shape)}; resize first"
+            )
         b = o_prev.shape[0]
         frames = torch.stack([o_prev, o_next], dim=1)  # (B, 2, C, H, W)
         x = self.patch_embed(patchify(frames, self.patch_size))  # (B, 2, N, D)

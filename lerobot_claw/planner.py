@@ -57,13 +57,17 @@ def mpc_cem(
     obs = obs.squeeze(0) if obs.dim() == 4 else obs
     goal = goal.squeeze(0) if goal.dim() == 4 else goal
     device = obs.device
-    mean = torch.zeros(horizon, latent_dim, device=device) if init_mean is None else init_mean.to(device).float()
+    mean = (
+        torch.zeros(horizon, latent_dim, device=device) if init_mean is None else init_mean.to(device).float()
+    )
     std = torch.full((horizon, latent_dim), float(init_std), device=device)
     obs_batch = obs.unsqueeze(0).expand(num_samples, *obs.shape)
     best_plan, best_cost = mean.clone(), float("inf")
     for _ in range(iterations):
         gen_device = generator.device if generator is not None else device
-        eps = torch.randn((num_samples, horizon, latent_dim), generator=generator, device=gen_device).to(device)
+        eps = torch.randn((num_samples, horizon, latent_dim), generator=generator, device=gen_device).to(
+            device
+        )
         samples = mean + std * eps
         if project_to_sphere:
             samples = F.normalize(samples, dim=-1)
@@ -106,7 +110,9 @@ def run_mpc(
     return executed, obs
 
 
-def nearest_neighbour_actions(latents: Tensor, reference_latents: Tensor, reference_actions: Tensor) -> Tensor:
+def nearest_neighbour_actions(
+    latents: Tensor, reference_latents: Tensor, reference_actions: Tensor
+) -> Tensor:
     """Maps latents (..., d) to real actions by cosine nearest neighbour in a labelled reference set.
 
     reference_latents (M, d), reference_actions (M, a) -> (..., a). The paper retrieves the closest

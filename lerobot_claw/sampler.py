@@ -60,6 +60,10 @@ def sample_from_generator(
     device: torch.device | str | None = None,
 ) -> Tensor:
     """Draws the initial noise from `generator` (on its device) and runs `probability_flow_sample`."""
-    device = torch.device(device) if device is not None else (generator.device if generator is not None else None)
-    noise = torch.randn(shape, generator=generator, device=generator.device if generator is not None else device)
+    device = (
+        torch.device(device) if device is not None else (generator.device if generator is not None else None)
+    )
+    noise = torch.randn(
+        shape, generator=generator, device=generator.device if generator is not None else device
+    )
     return probability_flow_sample(eps_fn, sde, noise.to(device), num_steps, t_end, final_denoise)

@@ -13,7 +13,6 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
-
 AttendFn = Callable[[Tensor, Tensor, Tensor], Tensor]
 
 _KERNELS = ("auto", "sdpa", "matmul")
@@ -94,7 +93,11 @@ class Block(nn.Module):
         self.mlp = Mlp(dim, int(dim * mlp_ratio))
 
     def forward(
-        self, x: Tensor, mask: Tensor | None = None, skip: Tensor | None = None, attend: AttendFn | None = None
+        self,
+        x: Tensor,
+        mask: Tensor | None = None,
+        skip: Tensor | None = None,
+        attend: AttendFn | None = None,
     ) -> Tensor:
         if self.skip_linear is not None:
             if skip is None:

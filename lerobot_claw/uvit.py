@@ -23,7 +23,15 @@ from __future__ import annotations
 import torch
 from torch import Tensor, nn
 
-from .transformer import Block, attention, check_image_geometry, init_weights, patchify, timestep_embedding, unpatchify
+from .transformer import (
+    Block,
+    attention,
+    check_image_geometry,
+    init_weights,
+    patchify,
+    timestep_embedding,
+    unpatchify,
+)
 
 
 def structured_causal_mask(
@@ -162,7 +170,9 @@ class UViT(nn.Module):
         if tuple(x_t.shape[2:]) != frame:
             raise ValueError(f"world model frames must be {frame}, got {tuple(x_t.shape[2:])}; resize first")
         if not 1 <= c <= self.max_actions:
-            raise ValueError(f"{c} target frames / action tokens but the world model allows 1..{self.max_actions} (max_actions)")
+            raise ValueError(
+                f"{c} target frames / action tokens but the world model allows 1..{self.max_actions} (max_actions)"
+            )
         if tuple(z.shape) != (b, c, self.latent_dim):
             raise ValueError(f"z must be (B={b}, c={c}, latent_dim={self.latent_dim}), got {tuple(z.shape)}")
         if tuple(t.shape) != (b,):
@@ -181,7 +191,9 @@ class UViT(nn.Module):
         # embeddings, so the residual stream is one dtype and no block upcasts.
         dtype = noisy.dtype
         act_tok = self.action_embed(z.to(x_t.dtype)) + self.pos_action[:, :c].to(dtype)  # (B, c, D)
-        noisy = (noisy + (self.pos_spatial + self.pos_frame[:, 1 : c + 1]).to(dtype)).flatten(1, 2)  # (B, cN, D)
+        noisy = (noisy + (self.pos_spatial + self.pos_frame[:, 1 : c + 1]).to(dtype)).flatten(
+            1, 2
+        )  # (B, cN, D)
         parts = [time_tok, act_tok]
         if cond is not None:
             cond_tok = self.patch_embed(patchify(cond, self.patch_size))
@@ -200,6 +212,8 @@ class UViT(nn.Module):
         for block in self.out_blocks:
             x = block(x, mask, skips.pop(), attend=attend)
         x = self.decoder_pred(self.norm(x[:, -c * n :]))  # (B, cN, p*p*C)
-        frames = unpatchify(x.view(b, c, n, -1), self.patch_size, self.in_channels, self.image_size, self.image_size)
+        frames = unpatchify(
+            x.view(b, c, n, -1), self.patch_size, self.in_channels, self.image_size, self.image_size
+        )
         out = self.final_layer(frames.flatten(0, 1))  # conv mixes pixels within a frame only
         return out.view(b, c, self.in_channels, self.image_size, self.image_size)

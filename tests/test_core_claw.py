@@ -6,15 +6,17 @@ import numpy as np
 import pytest
 import torch
 import torch.nn.functional as F
-
 from claw_dataset_tools.synthetic import render_block_world
+
 from lerobot_claw import CLAW, VPSDE, LatentActionModel, UViT, build_claw, grad_reverse
 
 
 def tiny_claw(image_size: int = 8, dim: int = 32, max_actions: int = 4) -> CLAW:
     torch.manual_seed(0)
     lam = LatentActionModel(image_size=image_size, patch_size=4, dim=dim, depth=2, heads=2, latent_dim=8)
-    wm = UViT(image_size=image_size, patch_size=4, dim=dim, depth=2, heads=2, latent_dim=8, max_actions=max_actions)
+    wm = UViT(
+        image_size=image_size, patch_size=4, dim=dim, depth=2, heads=2, latent_dim=8, max_actions=max_actions
+    )
     return CLAW(lam, wm, VPSDE())
 
 
@@ -37,7 +39,9 @@ def test_encode_batches_pairs_and_keeps_unit_norm():
 
 def test_training_loss_keys_and_bad_clip_length():
     model = tiny_claw(max_actions=2)
-    out = model.training_loss(torch.rand(2, 3, 3, 8, 8) * 2 - 1, delta=0.5, generator=torch.Generator().manual_seed(0))
+    out = model.training_loss(
+        torch.rand(2, 3, 3, 8, 8) * 2 - 1, delta=0.5, generator=torch.Generator().manual_seed(0)
+    )
     assert {"loss", "loss_cond", "loss_zonly", "z_norm", "z_pairwise_cos", "delta"} <= set(out)
     torch.testing.assert_close(out["loss"], out["loss_cond"] + out["loss_zonly"])
     no_adv = model.training_loss(torch.rand(2, 3, 3, 8, 8) * 2 - 1, delta=0.5, adversarial=False)
@@ -93,7 +97,15 @@ def one_thread():
 def test_loss_falls_on_block_world(one_thread):
     torch.manual_seed(0)
     model = build_claw(
-        "small", image_size=16, lam_dim=48, lam_depth=2, lam_heads=2, wm_dim=64, wm_depth=2, wm_heads=2, max_actions=2
+        "small",
+        image_size=16,
+        lam_dim=48,
+        lam_depth=2,
+        lam_heads=2,
+        wm_dim=64,
+        wm_depth=2,
+        wm_heads=2,
+        max_actions=2,
     )
     train = block_world_clips(64, 3, 16, seed=0)
     held_out = block_world_clips(16, 3, 16, seed=1)
@@ -101,7 +113,9 @@ def test_loss_falls_on_block_world(one_thread):
 
     def evaluate() -> float:
         with torch.no_grad():
-            return float(model.training_loss(held_out, 0.0, generator=torch.Generator().manual_seed(0))["loss_cond"])
+            return float(
+                model.training_loss(held_out, 0.0, generator=torch.Generator().manual_seed(0))["loss_cond"]
+            )
 
     before = evaluate()
     g = torch.Generator().manual_seed(1)

@@ -21,7 +21,13 @@ def test_cem_reaches_a_reachable_goal():
     obs = torch.zeros(d, 1, 1)
     goal = point_rollout(obs[None], true_plan[None])[0, -1]
     random_cost = float(
-        (point_rollout(obs[None].expand(64, -1, -1, -1), F.normalize(torch.randn(64, horizon, d, generator=g), dim=-1))[:, -1] - goal)
+        (
+            point_rollout(
+                obs[None].expand(64, -1, -1, -1),
+                F.normalize(torch.randn(64, horizon, d, generator=g), dim=-1),
+            )[:, -1]
+            - goal
+        )
         .pow(2)
         .flatten(1)
         .mean(1)

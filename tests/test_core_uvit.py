@@ -18,7 +18,9 @@ def kernel(request):
 
 def tiny_uvit(**kw) -> UViT:
     torch.manual_seed(0)
-    return UViT(image_size=8, patch_size=4, dim=32, depth=4, heads=2, latent_dim=6, max_actions=4, **kw).eval()
+    return UViT(
+        image_size=8, patch_size=4, dim=32, depth=4, heads=2, latent_dim=6, max_actions=4, **kw
+    ).eval()
 
 
 def inputs(b: int = 2, c: int = 4, seed: int = 1):
@@ -42,7 +44,9 @@ def test_later_actions_and_frames_do_not_reach_earlier_frames(with_cond, kernel)
         z2[:, j + 1 :] += 5.0
         x2[:, j + 1 :] = torch.randn_like(x2[:, j + 1 :]) * 3
         out = model(x2, t, z2, cond)
-        assert torch.equal(out[:, : j + 1], base[:, : j + 1]), f"frames <= {j} changed (with_cond={with_cond})"
+        assert torch.equal(out[:, : j + 1], base[:, : j + 1]), (
+            f"frames <= {j} changed (with_cond={with_cond})"
+        )
         if j < 3:
             assert not torch.allclose(out[:, j + 1 :], base[:, j + 1 :]), "later frames must see their inputs"
 
