@@ -15,6 +15,9 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 os.environ.setdefault("HF_HUB_OFFLINE", "1")
 os.environ.setdefault("WANDB_MODE", "disabled")
 os.environ.setdefault("TOKENIZERS_PARALLELISM", "false")
+# Tiny test configs gain nothing from intra-op threads, and on a 2-core machine OpenMP spin-waits of
+# several processes (pytest + a lerobot-train child + its encoder) made them 10-60x slower.
+os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 VENV_BIN = Path(sys.executable).parent
 
