@@ -325,7 +325,9 @@ def test_finetuned_policy_selects_actions(finetune_run, block_world_with_actions
     assert np.abs(np.stack([a.numpy()[0] for a in actions]) - stats["mean"]).max() < 10 * stats["std"].max()
 
 
-def test_round_trip_folder_and_offline_hub_cache(finetune_run, tmp_path):
+def test_round_trip_folder_and_offline_hub_cache(
+    finetune_run, pretrain_run, block_world_with_actions, tmp_path
+):
     ckpt = finetune_run[0]
     saved = load_file(ckpt / "model.safetensors")
     policy = ClawActPolicy.from_pretrained(ckpt)
@@ -341,11 +343,13 @@ def test_round_trip_folder_and_offline_hub_cache(finetune_run, tmp_path):
         assert torch.equal(value, saved[key]), key
 
     # Offline Hub cache: models--org--name/snapshots/<rev>/ + refs/main under a fresh HF_HOME.
+    # The pretrain checkpoint goes there too: fine-tuning from a Hub id takes the same loader path.
     home = tmp_path / "hf_home"
-    repo = home / "hub" / "models--claw-test--claw_act_tiny"
-    shutil.copytree(ckpt, repo / "snapshots" / "0123456789abcdef")
-    (repo / "refs").mkdir()
-    (repo / "refs" / "main").write_text("0123456789abcdef")
+    for name, folder in (("claw_act_tiny", ckpt), ("claw_act_pretrain", pretrain_run[0])):
+        repo = home / "hub" / f"models--claw-test--{name}"
+        shutil.copytree(folder, repo / "snapshots" / "0123456789abcdef")
+        (repo / "refs").mkdir()
+        (repo / "refs" / "main").write_text("0123456789abcdef")
     script = (
         "import sys, torch, lerobot_policy_claw\n"
         "from safetensors.torch import load_file\n"
@@ -355,18 +359,27 @@ def test_round_trip_folder_and_offline_hub_cache(finetune_run, tmp_path):
         "saved = load_file(sys.argv[1])\n"
         "assert all(torch.equal(v, saved[k]) for k, v in p.state_dict().items())\n"
         "print('OK', p.config.stage, p.config.output_features['action'].shape)\n"
+        "from lerobot.configs.policies import PreTrainedConfig\n"
+        "from lerobot.datasets.lerobot_dataset import LeRobotDatasetMetadata\n"
+        "from lerobot.policies.factory import make_policy\n"
+        "cfg = PreTrainedConfig.from_pretrained('claw-test/claw_act_pretrain', cli_overrides=['--stage=finetune'])\n"
+        "cfg.pretrained_path = 'claw-test/claw_act_pretrain'\n"
+        "ft = make_policy(cfg, ds_meta=LeRobotDatasetMetadata(sys.argv[2], root=sys.argv[3]))\n"
+        "assert ft.model.action_head.weight.shape == (2, 32)\n"
+        "assert not any(p.requires_grad for p in ft.model.backbone.parameters())\n"
+        "print('FINETUNE FROM HUB OK')\n"
     )
     env = {k: v for k, v in os.environ.items() if k not in ("HF_HUB_CACHE", "HUGGINGFACE_HUB_CACHE")}
     env.update(HF_HOME=str(home), HF_HUB_OFFLINE="1")
     proc = subprocess.run(
-        [sys.executable, "-c", script, str(ckpt / "model.safetensors")],
+        [sys.executable, "-c", script, str(ckpt / "model.safetensors"), *map(str, block_world_with_actions)],
         env=env,
         capture_output=True,
         text=True,
         timeout=300,
     )
     assert proc.returncode == 0, proc.stderr[-3000:]
-    assert "OK finetune (2,)" in proc.stdout
+    assert "OK finetune (2,)" in proc.stdout and "FINETUNE FROM HUB OK" in proc.stdout
 
 
 def save_plain_act(path: Path) -> Path:
