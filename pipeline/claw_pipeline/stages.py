@@ -15,6 +15,7 @@ import re
 import shutil
 import subprocess
 import sys
+import threading
 import time
 from collections.abc import Callable
 from concurrent.futures import FIRST_COMPLETED, Future, ThreadPoolExecutor, wait
@@ -65,6 +66,16 @@ class StageResult:
     output: str
     command: list[str] | None
     log: str | None
+
+
+_PRINT_LOCK = threading.Lock()
+
+
+def _say(line: str) -> None:
+    """One whole line to stdout; stages running in threads never interleave inside a line."""
+    with _PRINT_LOCK:
+        sys.stdout.write(line + "\n")
+        sys.stdout.flush()
 
 
 def venv_bin() -> Path:
@@ -154,19 +165,19 @@ class StageRunner:
     def run_one(self, stage: Stage, counter: str) -> StageResult:
         if self.is_done(stage):
             info = json.loads(self.marker(stage.name).read_text())
-            print(f"{counter} {stage.title} ... skipped (done before in {info['wall_s']:.1f} s)", flush=True)
+            _say(f"{counter} {stage.title} ... skipped (done before in {info['wall_s']:.1f} s)")
             return StageResult(stage.name, stage.title, "skipped", info["wall_s"], str(stage.output),
                                info.get("command"), info.get("log"))
         # No marker (or a forced redo): whatever is there is from an interrupted or stale run.
         self.marker(stage.name).unlink(missing_ok=True)
         _remove(stage.output)
-        print(f"{counter} {stage.title} ...", flush=True)
+        _say(f"{counter} {stage.title} ...")
         log = self.log_dir / f"{stage.name}.log"
         start = time.perf_counter()
         if stage.before is not None:
             stage.before()
         if stage.command is not None:
-            print("    $ " + " ".join(stage.command), flush=True)
+            _say("    $ " + " ".join(stage.command))
             self._run_command(stage, log, counter)
         elif stage.func is not None:
             stage.func()
@@ -182,7 +193,7 @@ class StageRunner:
         tmp = self.marker(stage.name).with_suffix(".tmp")
         tmp.write_text(json.dumps(record, indent=2))
         tmp.replace(self.marker(stage.name))  # atomic: a marker is either absent or complete
-        print(f"{counter} {stage.title} ... done in {wall:.1f} s", flush=True)
+        _say(f"{counter} {stage.title} ... done in {wall:.1f} s")
         return StageResult(stage.name, stage.title, "ran", wall, str(stage.output), stage.command, str(log))
 
     def _run_command(self, stage: Stage, log: Path, counter: str) -> None:
@@ -217,8 +228,9 @@ class StageRunner:
             fh.write(chunk)
             fh.flush()  # so `tail -f logs/<stage>.log` follows the child live
             if self.verbose:
-                sys.stdout.buffer.write(chunk)
-                sys.stdout.flush()
+                with _PRINT_LOCK:
+                    sys.stdout.buffer.write(chunk)
+                    sys.stdout.flush()
                 continue
             pending += chunk
             # tqdm redraws with \r; treat it as a line end so a moving bar is seen.
@@ -229,12 +241,12 @@ class StageRunner:
                     continue
                 now = time.monotonic()
                 if now - last_shown >= _SHOW_EVERY_S or "rror" in text:
-                    print(prefix + text[-160:], flush=True)
+                    _say(prefix + text[-160:])
                     last_shown, unshown = now, None
                 else:
                     unshown = text
         if unshown is not None:
-            print(prefix + unshown[-160:], flush=True)
+            _say(prefix + unshown[-160:])
 
 
 def expand_bare_flags(argv: list[str], names: tuple[str, ...]) -> list[str]:
