@@ -113,10 +113,19 @@ class UViT(nn.Module):
         max_actions: int = 4,
         final_conv: bool = True,
         attention: str = "structured",
+        zero_init_output: bool = True,
     ):
         """`attention="structured"` runs the mask as block-sparse SDPA calls (FrameBlockAttention);
         "dense" runs one SDPA over the full sequence with `structured_causal_mask`. Same function,
-        the first is ~3x cheaper in attention FLOPs."""
+        the first is ~3x cheaper in attention FLOPs.
+
+        `zero_init_output` (default) zero-initialises the output projection `decoder_pred` and
+        starts the final 3x3 conv as the identity (Dirac), as U-ViT/DiT zero-init their last layer:
+        ε̂ starts at exactly 0 instead of a random field, so the net learns ε̂ ≈ x_t at high noise
+        and the copy-from-o_i path within the first hundred steps instead of first unlearning the
+        random head (bench/probe_claw_learning.py, docs/model.md "Learning at CPU scale"). The
+        output is then input-independent until the first optimizer step; tests that probe the
+        wiring of an untrained net pass False."""
         super().__init__()
         if attention not in ("structured", "dense"):
             raise ValueError(f"attention must be 'structured' or 'dense', got {attention!r}")
@@ -143,6 +152,12 @@ class UViT(nn.Module):
         self.apply(init_weights)
         for p in (self.pos_action, self.pos_spatial, self.pos_frame):
             nn.init.trunc_normal_(p, std=0.02)
+        if zero_init_output:
+            nn.init.zeros_(self.decoder_pred.weight)
+            nn.init.zeros_(self.decoder_pred.bias)
+            if final_conv:
+                nn.init.dirac_(self.final_layer.weight)
+                nn.init.zeros_(self.final_layer.bias)
         self._masks: dict[tuple, Tensor | FrameBlockAttention] = {}
 
     @property

@@ -17,6 +17,9 @@ def kernel(request):
 
 
 def tiny_uvit(**kw) -> UViT:
+    # zero_init_output=False: the default zero head makes every output 0 at init, which would make
+    # the "does reach" checks below fail and the "does not reach" checks vacuous.
+    kw.setdefault("zero_init_output", False)
     torch.manual_seed(0)
     return UViT(
         image_size=8, patch_size=4, dim=32, depth=4, heads=2, latent_dim=6, max_actions=4, **kw
@@ -87,7 +90,7 @@ def test_mask_layout_matches_the_documented_rules():
 
 
 def test_long_skip_count_and_shapes():
-    model = UViT(image_size=8, patch_size=4, dim=32, depth=6, heads=2, latent_dim=6)
+    model = UViT(image_size=8, patch_size=4, dim=32, depth=6, heads=2, latent_dim=6, zero_init_output=False)
     assert model.num_skips == 3 == len(model.in_blocks) == len(model.out_blocks)
     for block in model.out_blocks:
         assert isinstance(block.skip_linear, torch.nn.Linear) and block.skip_linear.in_features == 2 * 32
@@ -153,3 +156,13 @@ def test_attention_kernels_agree_and_auto_picks_per_mode():
         set_attention_kernel("auto")
     with pytest.raises(ValueError, match="attention kernel"):
         set_attention_kernel("flash")
+
+
+def test_default_output_layer_starts_at_zero():
+    # U-ViT/DiT-style: a fresh world model predicts ε̂ = 0 everywhere, and the final conv is the identity.
+    torch.manual_seed(0)
+    model = UViT(image_size=8, patch_size=4, dim=32, depth=2, heads=2, latent_dim=6, max_actions=4)
+    x, t, z, cond = inputs()
+    assert torch.equal(model(x, t, z, cond), torch.zeros_like(x))
+    img = torch.randn(2, 3, 8, 8)
+    assert torch.equal(model.final_layer(img), img)

@@ -1,0 +1,171 @@
+"""Does CLAW learn at CPU scale? Trains `lerobot_claw.CLAW` directly on block-world clips and prints
+the learning meters every K steps (no lerobot-train, no dataset files).
+
+Cheap meters (no sampling), on a fixed held-out batch at fixed noise levels t and fixed noise:
+- `ev_cond` / `ev_zonly`: ε-MSE with o_i and of the z-only pass (the world model uses o_i when
+  ev_cond < ev_zonly).
+- `x0@t`: PSNR of the one-step x0 estimate (x_t - σ ε̂) / sqrt(ᾱ) with the true latents, and with
+  the latents rolled across the batch (`shuf`): true > shuf means the latents steer the prediction.
+- `eps_ratio@t`: std(ε̂) / std(ε) at the highest t (< 1 is the under-estimate that makes the PF-ODE
+  blow up).
+- latent effective rank / mean cosine of the held-out latents.
+At the end, the sampling meters of `lerobot_policy_claw.diagnostics.compute_meters` (PF-ODE
+prediction PSNR vs copy-first, delta_psnr, leakage).
+
+    OMP_NUM_THREADS=1 .venv/bin/python bench/probe_claw_learning.py --steps 600 --eval-every 100
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import time
+
+import numpy as np
+import torch
+
+from claw_dataset_tools.synthetic import render_block_world
+from lerobot_claw import CLAW, VPSDE, LatentActionModel, UViT, adversarial_weight, effective_rank, psnr
+from lerobot_claw.metrics import mean_pairwise_cosine
+from lerobot_policy_claw.diagnostics import compute_meters
+
+
+def block_world_clips(seed: int, episodes: int, length: int, size: int, c: int) -> torch.Tensor:
+    """All (c+1)-frame windows of `episodes` block-world episodes: (N, c+1, 3, size, size) in [-1, 1]."""
+    rng = np.random.default_rng(seed)
+    clips = []
+    for _ in range(episodes):
+        frames = torch.from_numpy(render_block_world(rng, length, size=size).frames).float()
+        frames = frames.permute(0, 3, 1, 2) / 127.5 - 1.0  # (T, 3, H, W)
+        clips.extend(frames[i : i + c + 1] for i in range(length - c))
+    return torch.stack(clips)
+
+
+@torch.no_grad()
+def cheap_meters(model: CLAW, clip: torch.Tensor, ts: list[float], seed: int = 0) -> dict[str, float]:
+    was = model.training
+    model.eval()
+    gen = torch.Generator().manual_seed(seed)
+    first, x0 = clip[:, 0], clip[:, 1:]
+    z = model.encode(clip)
+    z_shuf = z.roll(1, dims=0)
+    wm, sde = model.world_model, model.sde
+    out: dict[str, float] = {}
+    cond_l, zonly_l = [], []
+    for tv in ts:
+        t = torch.full((clip.shape[0],), tv)
+        noise = torch.randn(x0.shape, generator=gen)
+        x_t = sde.add_noise(x0, t, noise)
+        a, s = math.exp(float(sde.log_mean_coeff(t[:1]))), float(sde.sigma(t[:1]))
+        eps = wm(x_t, t, z, first)
+        eps_shuf = wm(x_t, t, z_shuf, first)
+        eps_z = wm(x_t, t, z, None)
+        cond_l.append(float((eps - noise).pow(2).mean()))
+        zonly_l.append(float((eps_z - noise).pow(2).mean()))
+
+        def x0_psnr(e: torch.Tensor) -> float:
+            return float(psnr(((x_t - s * e) / a).clamp(-1, 1).flatten(0, 1), x0.flatten(0, 1)).mean())
+
+        out[f"x0@{tv}"] = x0_psnr(eps)
+        out[f"x0shuf@{tv}"] = x0_psnr(eps_shuf)
+        out[f"x0nocond@{tv}"] = x0_psnr(eps_z)
+        out[f"eps_ratio@{tv}"] = float(eps.std() / noise.std())
+    out["ev_cond"] = sum(cond_l) / len(cond_l)
+    out["ev_zonly"] = sum(zonly_l) / len(zonly_l)
+    zf = z.flatten(0, 1)
+    out["erank"] = float(effective_rank(zf))
+    out["cos"] = float(mean_pairwise_cosine(zf))
+    model.train(was)
+    return out
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--size", type=int, default=16)
+    p.add_argument("--patch", type=int, default=4)
+    p.add_argument("--c", type=int, default=2)
+    p.add_argument("--lam-dim", type=int, default=48)
+    p.add_argument("--lam-depth", type=int, default=2)
+    p.add_argument("--wm-dim", type=int, default=64)
+    p.add_argument("--wm-depth", type=int, default=2)
+    p.add_argument("--heads", type=int, default=4)
+    p.add_argument("--latent-dim", type=int, default=32)
+    p.add_argument("--steps", type=int, default=400)
+    p.add_argument("--eval-every", type=int, default=100)
+    p.add_argument("--batch", type=int, default=16)
+    p.add_argument("--lr", type=float, default=2e-3)
+    p.add_argument("--wd", type=float, default=0.03)
+    p.add_argument("--betas", type=float, nargs=2, default=(0.99, 0.99))
+    p.add_argument("--warmup", type=int, default=50)
+    p.add_argument("--clip-grad", type=float, default=10.0, help="lerobot-train's default grad_clip_norm")
+    p.add_argument("--no-adversarial", action="store_true")
+    p.add_argument("--adversarial-steps", type=int, default=None, help="δ schedule length (default: --steps)")
+    p.add_argument("--episodes", type=int, default=8)
+    p.add_argument("--length", type=int, default=40)
+    p.add_argument("--eval-clips", type=int, default=32)
+    p.add_argument("--ode-steps", type=int, default=50)
+    p.add_argument("--threads", type=int, default=1)
+    p.add_argument("--seed", type=int, default=0)
+    args = p.parse_args()
+    torch.set_num_threads(args.threads)
+    torch.manual_seed(args.seed)
+
+    train = block_world_clips(args.seed, args.episodes, args.length, args.size, args.c)
+    held = block_world_clips(args.seed + 1000, 4, args.length, args.size, args.c)
+    held = held[torch.randperm(len(held), generator=torch.Generator().manual_seed(1))[: args.eval_clips]]
+    common = {"image_size": args.size, "patch_size": args.patch, "latent_dim": args.latent_dim}
+    lam = LatentActionModel(dim=args.lam_dim, depth=args.lam_depth, heads=args.heads, **common)
+    wm = UViT(dim=args.wm_dim, depth=args.wm_depth, heads=args.heads, max_actions=max(args.c, 2), **common)
+    model = CLAW(lam, wm, VPSDE())
+    opt = torch.optim.AdamW(model.parameters(), lr=args.lr, betas=tuple(args.betas), weight_decay=args.wd)
+    sched = torch.optim.lr_scheduler.LambdaLR(opt, lambda s: min(1.0, (s + 1) / max(1, args.warmup)))
+    adv_steps = args.adversarial_steps or args.steps
+    n_params = sum(p.numel() for p in model.parameters())
+    print(
+        f"train clips {len(train)}, held-out {len(held)}, params {n_params / 1e3:.0f}k, "
+        f"adversarial={not args.no_adversarial} (δ over {adv_steps} steps), {vars(args)}"
+    )
+    ts = [0.3, 0.6, 0.9]
+
+    def report(step: int, logs: dict[str, float], elapsed: float) -> None:
+        m = cheap_meters(model, held, ts)
+        x0 = " ".join(f"{m[f'x0@{t}']:.1f}/{m[f'x0shuf@{t}']:.1f}/{m[f'x0nocond@{t}']:.1f}" for t in ts)
+        print(
+            f"step {step:5d} {elapsed:6.0f}s | train cond {logs.get('loss_cond', float('nan')):.4f} "
+            f"zonly {logs.get('loss_zonly', float('nan')):.4f} δ {logs.get('delta', 0):.3f} | "
+            f"held cond {m['ev_cond']:.4f} zonly {m['ev_zonly']:.4f} | x0 PSNR true/shuf/nocond "
+            f"@t={ts}: {x0} | ε̂/ε std@0.9 {m['eps_ratio@0.9']:.2f} | erank {m['erank']:.2f} "
+            f"cos {m['cos']:.3f}",
+            flush=True,
+        )
+
+    start = time.perf_counter()
+    gen = torch.Generator().manual_seed(args.seed)
+    acc: dict[str, float] = {}
+    report(0, {}, 0.0)
+    for step in range(1, args.steps + 1):
+        idx = torch.randint(len(train), (args.batch,), generator=gen)
+        delta = 0.0 if args.no_adversarial else adversarial_weight(step - 1, adv_steps)
+        out = model.training_loss(train[idx], delta, adversarial=not args.no_adversarial)
+        opt.zero_grad(set_to_none=True)
+        out["loss"].backward()
+        torch.nn.utils.clip_grad_norm_(model.parameters(), args.clip_grad)
+        opt.step()
+        sched.step()
+        for k in ("loss_cond", "loss_zonly"):
+            acc[k] = acc.get(k, 0.0) + float(out[k].detach())
+        acc["n"] = acc.get("n", 0) + 1
+        if step % args.eval_every == 0 or step == args.steps:
+            logs = {k: acc[k] / acc["n"] for k in ("loss_cond", "loss_zonly")}
+            logs["delta"] = delta
+            report(step, logs, time.perf_counter() - start)
+            acc = {}
+    train_s = time.perf_counter() - start
+    t0 = time.perf_counter()
+    meters = compute_meters(model, held, args.ode_steps)
+    print(f"train wall {train_s:.0f}s; PF-ODE meters ({args.ode_steps} steps, {time.perf_counter() - t0:.0f}s):")
+    print("  " + ", ".join(f"{k} {v:.3f}" for k, v in meters.items()), flush=True)
+
+
+if __name__ == "__main__":
+    main()
