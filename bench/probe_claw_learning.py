@@ -23,11 +23,20 @@ import time
 
 import numpy as np
 import torch
-
 from claw_dataset_tools.synthetic import render_block_world
-from lerobot_claw import CLAW, VPSDE, LatentActionModel, UViT, adversarial_weight, effective_rank, psnr
-from lerobot_claw.metrics import mean_pairwise_cosine
 from lerobot_policy_claw.diagnostics import compute_meters
+
+from lerobot_claw import (
+    CLAW,
+    VPSDE,
+    LatentActionModel,
+    UViT,
+    adversarial_weight,
+    effective_rank,
+    probability_flow_sample,
+    psnr,
+)
+from lerobot_claw.metrics import mean_pairwise_cosine
 
 
 def block_world_clips(seed: int, episodes: int, length: int, size: int, c: int) -> torch.Tensor:
@@ -63,7 +72,7 @@ def cheap_meters(model: CLAW, clip: torch.Tensor, ts: list[float], seed: int = 0
         cond_l.append(float((eps - noise).pow(2).mean()))
         zonly_l.append(float((eps_z - noise).pow(2).mean()))
 
-        def x0_psnr(e: torch.Tensor) -> float:
+        def x0_psnr(e: torch.Tensor, x_t: torch.Tensor = x_t, s: float = s, a: float = a) -> float:
             return float(psnr(((x_t - s * e) / a).clamp(-1, 1).flatten(0, 1), x0.flatten(0, 1)).mean())
 
         out[f"x0@{tv}"] = x0_psnr(eps)
@@ -77,6 +86,27 @@ def cheap_meters(model: CLAW, clip: torch.Tensor, ts: list[float], seed: int = 0
     out["cos"] = float(mean_pairwise_cosine(zf))
     model.train(was)
     return out
+
+
+@torch.no_grad()
+def ode_trace(model: CLAW, clip: torch.Tensor, num_steps: int, seed: int = 0) -> str:
+    """std of the PF-ODE state x and of ε̂ at a few points of the path (blow-up shows as x std >> 1)."""
+    was = model.training
+    model.eval()
+    first, z = clip[:, 0], model.encode(clip)
+    noise = torch.randn(clip[:, 1:].shape, generator=torch.Generator().manual_seed(seed))
+    seen: list[tuple[float, float, float]] = []
+
+    def eps_fn(x: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
+        eps = model.world_model(x, t, z, first)
+        seen.append((float(t[0]), float(x.std()), float(eps.std())))
+        return eps
+
+    x0 = probability_flow_sample(eps_fn, model.sde, noise, num_steps=num_steps)
+    model.train(was)
+    picks = sorted({0, len(seen) // 4, len(seen) // 2, 3 * len(seen) // 4, len(seen) - 2, len(seen) - 1})
+    path = ", ".join(f"t={seen[i][0]:.3f}: x {seen[i][1]:.2f} ε̂ {seen[i][2]:.2f}" for i in picks)
+    return f"{path}; final x0 std {float(x0.std()):.2f} (data {float(clip[:, 1:].std()):.2f})"
 
 
 def main() -> None:
@@ -163,8 +193,11 @@ def main() -> None:
     train_s = time.perf_counter() - start
     t0 = time.perf_counter()
     meters = compute_meters(model, held, args.ode_steps)
-    print(f"train wall {train_s:.0f}s; PF-ODE meters ({args.ode_steps} steps, {time.perf_counter() - t0:.0f}s):")
+    print(
+        f"train wall {train_s:.0f}s; PF-ODE meters ({args.ode_steps} steps, {time.perf_counter() - t0:.0f}s):"
+    )
     print("  " + ", ".join(f"{k} {v:.3f}" for k, v in meters.items()), flush=True)
+    print("PF-ODE path: " + ode_trace(model, held, args.ode_steps), flush=True)
 
 
 if __name__ == "__main__":

@@ -17,7 +17,13 @@ def tiny_claw(image_size: int = 8, dim: int = 32, max_actions: int = 4) -> CLAW:
     torch.manual_seed(0)
     lam = LatentActionModel(image_size=image_size, patch_size=4, dim=dim, depth=2, heads=2, latent_dim=8)
     wm = UViT(
-        image_size=image_size, patch_size=4, dim=dim, depth=2, heads=2, latent_dim=8, max_actions=max_actions,
+        image_size=image_size,
+        patch_size=4,
+        dim=dim,
+        depth=2,
+        heads=2,
+        latent_dim=8,
+        max_actions=max_actions,
         zero_init_output=False,
     )
     return CLAW(lam, wm, VPSDE())
