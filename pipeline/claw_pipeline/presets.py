@@ -97,9 +97,15 @@ PRESETS: dict[str, Preset] = {
         eval_episode_length=None,
         # The small preset with two action tokens per sample (3 frames, not 5): a step costs less
         # than half, and the joint LAM/WM still sees multi-step rollouts.
-        claw_steps=300,
-        claw_batch_size=8,
-        claw_args=("--policy.preset=small", "--policy.num_action_tokens=2", "--policy.num_sampling_steps=20"),
+        # The small preset shrunk to 16x16 frames with a short-run optimiser (docs/model.md, "Learning at
+        # CPU scale"): at 32x32 a 2-core step costs ~5x more and 300 steps did not leave the zero-output
+        # start; 16x16 with betas (0.9, 0.99) and lr 2e-3 gets the world model to use o_i in ~2000 steps.
+        claw_steps=2000,
+        claw_batch_size=16,
+        claw_args=("--policy.preset=small", "--policy.image_size=16", "--policy.lam_dim=48", "--policy.lam_depth=2",
+                   "--policy.wm_dim=64", "--policy.wm_depth=2", "--policy.num_action_tokens=2",
+                   "--policy.optimizer_lr=2e-3", "--policy.optimizer_betas=[0.9,0.99]",
+                   "--policy.num_sampling_steps=20"),
         pretrain_steps=300,
         finetune_steps=300,
         scratch_steps=300,
