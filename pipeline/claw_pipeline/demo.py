@@ -22,6 +22,7 @@ cleaned up and redone. Sizes of a finished run are not rechecked — use a new f
 
 import json
 import logging
+import os
 import sys
 import time
 from dataclasses import dataclass, field
@@ -285,6 +286,10 @@ def run_demo(cfg: DemoConfig) -> dict:
     print(f"claw-demo: preset {pipe.p.name}, {len(stages)} stages, output {pipe.root}, "
           f"{cfg.jobs if cfg.jobs is not None else pipe.p.jobs} at a time", flush=True)
     jobs = cfg.jobs if cfg.jobs is not None else pipe.p.jobs
+    if pipe.p.device == "cpu":
+        # Children share the cores: more OpenMP threads than cores/jobs makes them spin-wait on each
+        # other (a tiny lerobot-train step went from ~0.2 s to ~2 s with two children on 2 cores).
+        os.environ.setdefault("OMP_NUM_THREADS", str(max(1, (os.cpu_count() or 1) // jobs)))
     results = StageRunner(pipe.root, verbose=cfg.verbose, redo=set(cfg.redo), jobs=jobs).run_all(stages)
     report = build_report(
         preset=pipe.p.name,
