@@ -29,30 +29,11 @@ from lerobot_policy_claw.configuration_claw_act import ClawActConfig
 from lerobot_policy_claw.modeling_claw_act import CheckpointMismatchError, ClawActPolicy
 from safetensors.torch import load_file
 
+from tiny_policies import TINY_ACT_FLAGS, TINY_ACT_KW
+
 CAMERA = "observation.images.front"
-TINY_ACT = [
-    "--policy.dim_model=32",
-    "--policy.dim_feedforward=64",
-    "--policy.n_heads=2",
-    "--policy.n_encoder_layers=1",
-    "--policy.n_decoder_layers=1",
-    "--policy.n_vae_encoder_layers=1",
-    "--policy.chunk_size=4",
-    "--policy.n_action_steps=4",
-    "--policy.pretrained_backbone_weights=null",
-]
-TINY_KW = dict(
-    dim_model=32,
-    dim_feedforward=64,
-    n_heads=2,
-    n_encoder_layers=1,
-    n_decoder_layers=1,
-    n_vae_encoder_layers=1,
-    chunk_size=4,
-    n_action_steps=4,
-    pretrained_backbone_weights=None,
-    device="cpu",
-)
+TINY_ACT = TINY_ACT_FLAGS
+TINY_KW = {**TINY_ACT_KW, "device": "cpu"}
 RUN = ["--policy.device=cpu", "--wandb.enable=false", "--num_workers=0", "--dataset.video_backend=pyav"]
 LOG_LINE = re.compile(r"step:(\d+) .*?\bloss:([0-9.]+).*?l1_loss:([0-9.]+)")
 

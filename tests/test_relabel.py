@@ -21,6 +21,7 @@ from claw_dataset_tools.relabel_lib import (
     target_indices,
 )
 from conftest import cli, run_cli
+from tiny_policies import TINY_ACT_FLAGS
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
 CAMERA = "observation.images.front"
@@ -335,15 +336,7 @@ def test_relabelled_dataset_trains_claw_act(relabelled, tmp_path):
             "--dataset.video_backend=pyav",
             "--policy.type=claw_act",
             "--policy.device=cpu",
-            "--policy.pretrained_backbone_weights=null",
-            "--policy.dim_model=32",
-            "--policy.dim_feedforward=64",
-            "--policy.n_heads=2",
-            "--policy.n_encoder_layers=1",
-            "--policy.n_decoder_layers=1",
-            "--policy.n_vae_encoder_layers=1",
-            "--policy.chunk_size=4",
-            "--policy.n_action_steps=4",
+            *TINY_ACT_FLAGS,
             "--wandb.enable=false",
             "--num_workers=0",
             "--steps=12",
