@@ -26,7 +26,7 @@ from contextlib import nullcontext
 import torch
 from torch.utils.flop_counter import FlopCounterMode
 
-from lerobot_claw import PRESETS, build_claw
+from lerobot_claw import PRESETS, build_claw, keep_freed_memory
 
 
 def matmul_peak(dtype: torch.dtype, device: str, n: int, seconds: float) -> float:
@@ -119,7 +119,7 @@ def main() -> None:
     parser.add_argument("--dtypes", nargs="+", default=["fp32", "bf16"], choices=["fp32", "bf16"])
     parser.add_argument("--devices", nargs="+", default=None, help="default: cpu, plus cuda when available")
     parser.add_argument(
-        "--batch-size", type=int, default=None, help="default: paper 2 / small 32 (quick: 1 / 8); x8 on cuda"
+        "--batch-size", type=int, default=None, help="default: paper 4 / small 32 (quick: 1 / 8); x8 on cuda"
     )
     parser.add_argument(
         "--steps", type=int, default=None, help="timed steps after one warm-up (default 2, quick 1)"
@@ -127,9 +127,16 @@ def main() -> None:
     parser.add_argument(
         "--threads", type=int, default=None, help="torch.set_num_threads (default: torch's choice)"
     )
+    parser.add_argument(
+        "--default-malloc",
+        action="store_true",
+        help="leave glibc malloc at its defaults (by default the bench calls lerobot_claw.keep_freed_memory)",
+    )
     args = parser.parse_args()
     if args.threads:
         torch.set_num_threads(args.threads)
+    kept = False if args.default_malloc else keep_freed_memory()
+    print(f"glibc malloc keeps freed memory: {kept}" + ("" if kept or args.default_malloc else " (not glibc)"))
     steps = args.steps or (1 if args.quick else 2)
     devices = args.devices or (["cpu", "cuda"] if torch.cuda.is_available() else ["cpu"])
     rows = []
@@ -143,7 +150,8 @@ def main() -> None:
         print(f"[{device}] matmul peak {probe_n}^3: bf16 {peaks['bf16'] / 1e9:.0f} GFLOP/s, fp32 {peaks['fp32'] / 1e9:.0f} GFLOP/s"
               f"  (threads={torch.get_num_threads()})", flush=True)  # fmt: skip
         for preset in args.presets:
-            default_batch = {"paper": 1 if args.quick else 2, "small": 8 if args.quick else 32}[preset]
+            # Paper batch 4: the fastest per sample on 2 cores (2: 0.44, 3: 0.47, 4: 0.50, 8: 0.34 of the peak).
+            default_batch = {"paper": 1 if args.quick else 4, "small": 8 if args.quick else 32}[preset]
             batch = args.batch_size or default_batch * (8 if device == "cuda" else 1)
             cfg = PRESETS[preset]
             flops = 3 * forward_flops(cfg, batch, cfg["max_actions"])

@@ -6,6 +6,7 @@ from .lam import LatentActionModel
 from .metrics import effective_rank, mean_pairwise_cosine, psnr
 from .planner import CEMResult, mpc_cem, nearest_neighbour_actions, run_mpc
 from .presets import PRESETS, build_claw
+from .runtime import keep_freed_memory
 from .sampler import probability_flow_sample, sample_from_generator
 from .transformer import set_attention_kernel
 from .uvit import UViT, structured_causal_mask
@@ -22,6 +23,7 @@ __all__ = [
     "build_claw",
     "effective_rank",
     "grad_reverse",
+    "keep_freed_memory",
     "mean_pairwise_cosine",
     "mpc_cem",
     "nearest_neighbour_actions",

@@ -12,7 +12,7 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
-from .transformer import Block, check_image_geometry, init_weights, patchify
+from .transformer import Block, check_image_geometry, init_transformer, patchify
 
 
 class LatentActionModel(nn.Module):
@@ -26,7 +26,10 @@ class LatentActionModel(nn.Module):
         heads: int = 8,
         mlp_ratio: float = 4.0,
         latent_dim: int = 32,
+        init: str = "mimetic",
     ):
+        """`init`: "mimetic" (xavier linears, mimetic attention, unit-scale spatial embedding) or
+        "vit" (truncated-normal 0.02 everywhere); see `transformer.init_transformer`."""
         super().__init__()
         check_image_geometry(image_size, patch_size)
         self.image_size, self.patch_size, self.in_channels = image_size, patch_size, in_channels
@@ -39,11 +42,15 @@ class LatentActionModel(nn.Module):
         self.blocks = nn.ModuleList(Block(dim, heads, mlp_ratio) for _ in range(depth))
         self.norm = nn.LayerNorm(dim)
         self.head = nn.Sequential(
-            nn.Linear(dim, dim), nn.GELU(approximate="tanh"), nn.Linear(dim, latent_dim)
+            nn.Linear(dim, dim), nn.GELU(), nn.Linear(dim, latent_dim)
         )
-        self.apply(init_weights)
+        init_transformer(self, list(self.blocks), init)
         for p in (self.pos_spatial, self.pos_temporal, self.action_token):
             nn.init.trunc_normal_(p, std=0.02)
+        if init == "mimetic":
+            # A unit-scale spatial code, as large as the normalised content, so that the same place in
+            # the two frames is recognisable to the mimetic q = k attention from the first step.
+            nn.init.normal_(self.pos_spatial, std=1.0)
 
     def forward(self, o_prev: Tensor, o_next: Tensor) -> Tensor:
         """(B, C, H, W) x2 in [-1, 1] -> (B, latent_dim) with unit ℓ2 norm."""

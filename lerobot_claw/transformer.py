@@ -33,19 +33,63 @@ def set_attention_kernel(kernel: str) -> None:
     _attention_kernel = kernel
 
 
-def attention(q: Tensor, k: Tensor, v: Tensor, mask: Tensor | None = None) -> Tensor:
-    """softmax(q kᵀ / sqrt(d) masked) v with a boolean mask (True = may attend), broadcast like SDPA's."""
+def resolve_kernel(q: Tensor, k: Tensor, v: Tensor) -> str:
+    """The kernel `attention` will use for these tensors ("sdpa" or "matmul")."""
     kernel = _attention_kernel
     if kernel == "auto":
         training = torch.is_grad_enabled() and (q.requires_grad or k.requires_grad or v.requires_grad)
         kernel = "matmul" if q.device.type == "cpu" and training else "sdpa"
+    return kernel
+
+
+class _InPlaceSoftmax(torch.autograd.Function):
+    """softmax over the last dim, computed in the score buffer itself, after `fill(scores)` has
+    set the masked entries to -inf in place.
+
+    The scores are the attention bmm's fresh output (its backward needs q and k, not this), so
+    nothing else reads the buffer. Working in place saves an allocation and a write of the largest
+    tensors of a training step, and the backward needs no mask: masked probabilities are exactly 0,
+    so the plain softmax backward already gives them zero gradient (autograd's own handling of an
+    in-place masked fill would pass over the whole gradient once more). Together with the in-place
+    backward this is ~10 % of the attention's time at the paper size (docs/model.md, "Speed").
+    """
+
+    @staticmethod
+    def forward(ctx, scores: Tensor, fill: Callable[[Tensor], None] | None) -> Tensor:
+        if fill is not None:
+            fill(scores)
+        torch._softmax(scores, -1, False, out=scores)
+        ctx.mark_dirty(scores)
+        ctx.save_for_backward(scores)
+        return scores
+
+    @staticmethod
+    def backward(ctx, grad: Tensor) -> tuple[Tensor, None]:
+        (probs,) = ctx.saved_tensors
+        # The incoming gradient is the bmm backward's fresh buffer; reuse it when it is a plain one.
+        if grad.is_contiguous() and grad.dtype == probs.dtype:
+            return torch._softmax_backward_data(grad, probs, -1, probs.dtype, grad_input=grad), None
+        return torch._softmax_backward_data(grad, probs, -1, probs.dtype), None
+
+
+def masked_softmax_(scores: Tensor, fill: Callable[[Tensor], None] | None = None) -> Tensor:
+    """Softmax of a fresh score tensor, in place (see `_InPlaceSoftmax`); `fill` masks it first."""
+    if scores.requires_grad:
+        return _InPlaceSoftmax.apply(scores, fill)
+    if fill is not None:
+        fill(scores)
+    return torch._softmax(scores, -1, False, out=scores)
+
+
+def attention(q: Tensor, k: Tensor, v: Tensor, mask: Tensor | None = None) -> Tensor:
+    """softmax(q kᵀ / sqrt(d) masked) v with a boolean mask (True = may attend), broadcast like SDPA's."""
+    kernel = resolve_kernel(q, k, v)
     if kernel == "sdpa":
         return F.scaled_dot_product_attention(q, k, v, attn_mask=mask)
     scores = (q * q.shape[-1] ** -0.5) @ k.transpose(-1, -2)
-    if mask is not None:
-        # Masked scores become -inf, so their softmax weight is exactly 0: the mask stays exact.
-        scores = scores.masked_fill(~mask, float("-inf"))
-    return torch.softmax(scores, dim=-1) @ v
+    # Masked scores become -inf, so their softmax weight is exactly 0: the mask stays exact.
+    fill = None if mask is None else (lambda x: x.masked_fill_(~mask, float("-inf")))
+    return masked_softmax_(scores, fill) @ v
 
 
 class Attention(nn.Module):
@@ -78,7 +122,8 @@ class Mlp(nn.Module):
         self.fc2 = nn.Linear(hidden, dim)
 
     def forward(self, x: Tensor) -> Tensor:
-        return self.fc2(F.gelu(self.fc1(x), approximate="tanh"))
+        # Exact (erf) GELU, as U-ViT/ViT: on CPU its bf16 kernel is also faster than the tanh form.
+        return self.fc2(F.gelu(self.fc1(x)))
 
 
 class Block(nn.Module):
@@ -138,8 +183,11 @@ def timestep_embedding(t: Tensor, dim: int, max_period: float = 10000.0) -> Tens
     return emb
 
 
+INIT_SCHEMES = ("mimetic", "vit")
+
+
 def init_weights(module: nn.Module) -> None:
-    """ViT-style init: truncated-normal(0.02) linears, zero biases, unit LayerNorms."""
+    """ViT-style init (the "vit" scheme): truncated-normal(0.02) linears, zero biases, unit LayerNorms."""
     if isinstance(module, nn.Linear):
         nn.init.trunc_normal_(module.weight, std=0.02)
         if module.bias is not None:
@@ -149,9 +197,50 @@ def init_weights(module: nn.Module) -> None:
         nn.init.zeros_(module.bias)
 
 
+def init_weights_xavier(module: nn.Module) -> None:
+    """DiT/MAE-style init: xavier-uniform linears, zero biases, unit LayerNorms."""
+    if isinstance(module, nn.Linear):
+        nn.init.xavier_uniform_(module.weight)
+        if module.bias is not None:
+            nn.init.zeros_(module.bias)
+    elif isinstance(module, nn.LayerNorm):
+        nn.init.ones_(module.weight)
+        nn.init.zeros_(module.bias)
+
+
+@torch.no_grad()
+def mimetic_attention_init(attn: Attention) -> None:
+    """Mimetic initialisation of self-attention (Trockman & Kolter, ICML 2023), noise-free form:
+    W_q = W_k (so q·k starts as a similarity of the normalised tokens and tokens with the same
+    positional code attend to each other) and W_o W_v = -I (so a token that attends to its twin,
+    e.g. the same place in the other frame, starts out carrying the difference of the two).
+    Each head gets its own slice of one orthonormal basis. Why: with the ViT 0.02 init a small LAM
+    could not learn even a supervised action readout in 1,200 steps and the world model took ~3x
+    longer to learn to copy o_i (docs/model.md, "Learning at CPU scale")."""
+    d = attn.proj.in_features
+    qk = torch.linalg.qr(torch.randn(d, d))[0].T  # (D, D) orthonormal rows, split over the heads
+    vo = torch.linalg.qr(torch.randn(d, d))[0].T
+    attn.qkv.weight[:d] = qk
+    attn.qkv.weight[d : 2 * d] = qk
+    attn.qkv.weight[2 * d :] = vo
+    attn.proj.weight.copy_(-vo.T)
+
+
+def init_transformer(module: nn.Module, blocks: list[nn.Module], scheme: str) -> None:
+    """Applies an init scheme to a whole network: "mimetic" (default: xavier linears plus mimetic
+    attention in every block) or "vit" (truncated-normal 0.02, timm/U-ViT)."""
+    if scheme not in INIT_SCHEMES:
+        raise ValueError(f"init scheme must be one of {INIT_SCHEMES}, got {scheme!r}")
+    module.apply(init_weights if scheme == "vit" else init_weights_xavier)
+    if scheme == "mimetic":
+        for block in blocks:
+            mimetic_attention_init(block.attn)
+
+
 def check_image_geometry(image_size: int, patch_size: int) -> None:
     if image_size % patch_size != 0:
         raise ValueError(
             f"image_size={image_size} is not divisible by patch_size={patch_size}; "
             "pick a patch size that divides the image size (the paper uses 64 and 4)"
         )
+

@@ -27,8 +27,10 @@ from .transformer import (
     Block,
     attention,
     check_image_geometry,
-    init_weights,
+    init_transformer,
+    masked_softmax_,
     patchify,
+    resolve_kernel,
     timestep_embedding,
     unpatchify,
 )
@@ -80,6 +82,8 @@ class FrameBlockAttention:
         rows = full[self.p :: num_patches, : self.p]  # (c, P)
         own = torch.ones(num_actions, num_patches, dtype=torch.bool, device=device)
         self.frame_mask = torch.cat([rows, own], dim=1)[:, None, None, :]
+        # The same rule on the action keys only, shaped to broadcast over (B, c, H, N, c).
+        self.action_mask = rows[:, 1 : 1 + num_actions][:, None, None, :].contiguous()  # (c, 1, 1, c)
 
     def __call__(self, q: Tensor, k: Tensor, v: Tensor) -> Tensor:
         b, h, _, d = q.shape
@@ -93,8 +97,17 @@ class FrameBlockAttention:
             prefix = x[:, None, :, :p].expand(b, c, h, p, d).reshape(b * c, h, p, d)
             return torch.cat([prefix, frames(x)], dim=2)
 
-        mask = self.frame_mask.repeat(b, 1, 1, 1)  # (B*c, 1, 1, P+N)
-        out = attention(frames(q), with_prefix(k), with_prefix(v), mask)
+        qf, kf, vf = frames(q), with_prefix(k), with_prefix(v)
+        if resolve_kernel(qf, kf, vf) == "matmul":
+            # Only the c action-key columns are ever masked: fill that slice of the scores in place
+            # instead of a masked_fill pass over the whole (B·c, H, N, P+N) tensor.
+            def fill(x: Tensor) -> None:
+                x.view(b, c, h, n, p + n)[..., 1 : 1 + c].masked_fill_(~self.action_mask, float("-inf"))
+
+            scores = (qf * d**-0.5) @ kf.transpose(-1, -2)  # (B·c, H, N, P+N)
+            out = masked_softmax_(scores, fill) @ vf
+        else:
+            out = attention(qf, kf, vf, self.frame_mask.repeat(b, 1, 1, 1))  # mask (B*c, 1, 1, P+N)
         out = out.reshape(b, c, h, n, d).transpose(1, 2).reshape(b, h, c * n, d)
         return torch.cat([out_prefix, out], dim=2)  # (B, H, L, D)
 
@@ -114,6 +127,7 @@ class UViT(nn.Module):
         final_conv: bool = True,
         attention: str = "structured",
         zero_init_output: bool = True,
+        init: str = "mimetic",
     ):
         """`attention="structured"` runs the mask as block-sparse SDPA calls (FrameBlockAttention);
         "dense" runs one SDPA over the full sequence with `structured_causal_mask`. Same function,
@@ -125,7 +139,10 @@ class UViT(nn.Module):
         and the copy-from-o_i path within the first hundred steps instead of first unlearning the
         random head (bench/probe_claw_learning.py, docs/model.md "Learning at CPU scale"). The
         output is then input-independent until the first optimizer step; tests that probe the
-        wiring of an untrained net pass False."""
+        wiring of an untrained net pass False.
+
+        `init`: "mimetic" (default: xavier linears, mimetic attention, unit-scale spatial embedding)
+        or "vit" (truncated-normal 0.02, U-ViT's own); see `transformer.init_transformer`."""
         super().__init__()
         if attention not in ("structured", "dense"):
             raise ValueError(f"attention must be 'structured' or 'dense', got {attention!r}")
@@ -149,9 +166,13 @@ class UViT(nn.Module):
         self.norm = nn.LayerNorm(dim)
         self.decoder_pred = nn.Linear(dim, patch_dim)
         self.final_layer = nn.Conv2d(in_channels, in_channels, 3, padding=1) if final_conv else nn.Identity()
-        self.apply(init_weights)
+        init_transformer(self, [*self.in_blocks, self.mid_block, *self.out_blocks], init)
         for p in (self.pos_action, self.pos_spatial, self.pos_frame):
             nn.init.trunc_normal_(p, std=0.02)
+        if init == "mimetic":
+            # o_i and the noisy frames share this table: at unit scale a noisy patch finds the o_i patch
+            # at its own place through the q = k attention, the copy path the model needs first.
+            nn.init.normal_(self.pos_spatial, std=1.0)
         if zero_init_output:
             nn.init.zeros_(self.decoder_pred.weight)
             nn.init.zeros_(self.decoder_pred.bias)

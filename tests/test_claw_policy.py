@@ -114,11 +114,19 @@ def test_delta_indices_follow_tokens_and_stride():
         ({"image_size": 18}, r"image_size=18 is not divisible by --policy.patch_size=4"),
         ({"num_action_tokens": 5}, r"num_action_tokens=5 must be between 1 and .*max_action_tokens=4"),
         ({"frame_stride": 0}, r"frame_stride=0"),
+        ({"init_scheme": "kaiming"}, r"init_scheme='kaiming' is not one of mimetic, vit"),
     ],
 )
 def test_bad_numbers_fail_when_the_config_is_built(overrides, message):
     with pytest.raises(ClawConfigError, match=message):
         ClawConfig(**{**TINY, **overrides})
+
+
+def test_init_scheme_names_match_the_model_code():
+    from lerobot_claw.transformer import INIT_SCHEMES
+    from lerobot_policy_claw import configuration_claw
+
+    assert configuration_claw.INIT_SCHEMES == INIT_SCHEMES
 
 
 def test_dataset_without_camera_fails_in_make_policy(tmp_path):

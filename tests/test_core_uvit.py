@@ -134,6 +134,27 @@ def test_block_sparse_attention_equals_dense_masked_attention(with_cond, kernel)
         torch.testing.assert_close(fast(x, t, z, cond), dense(x, t, z, cond), atol=1e-5, rtol=1e-5)
 
 
+@pytest.mark.parametrize("with_cond", [True, False])
+def test_block_sparse_gradients_equal_dense_sdpa_gradients(with_cond, kernel):
+    # The training path (block-sparse, in-place masked softmax and its in-place backward under the
+    # matmul kernel) must give the gradients of the dense mask run through torch's SDPA, for the
+    # parameters and for z (the LAM's only signal).
+    fast = tiny_uvit()
+    dense = tiny_uvit(attention="dense")
+    dense.load_state_dict(fast.state_dict())
+    x, t, z, cond = inputs(c=3)
+    cond = cond if with_cond else None
+    grads = []
+    for model, k in ((fast, kernel), (dense, "sdpa")):
+        set_attention_kernel(k)
+        zz = z.clone().requires_grad_()
+        model.zero_grad()
+        model(x, t, zz, cond).square().mean().backward()
+        grads.append([zz.grad, *(p.grad for p in model.parameters())])
+    for a, b in zip(*grads, strict=True):
+        torch.testing.assert_close(a, b, atol=1e-5, rtol=1e-4)
+
+
 def test_dense_path_also_keeps_the_mask_property(kernel):
     model = tiny_uvit(attention="dense")
     x, t, z, cond = inputs()
@@ -166,3 +187,25 @@ def test_default_output_layer_starts_at_zero():
     assert torch.equal(model(x, t, z, cond), torch.zeros_like(x))
     img = torch.randn(2, 3, 8, 8)
     assert torch.equal(model.final_layer(img), img)
+
+
+@pytest.mark.parametrize("module", ["uvit", "lam"])
+def test_mimetic_init_ties_query_to_key_and_value_output_to_minus_identity(module):
+    from lerobot_claw import LatentActionModel
+
+    torch.manual_seed(0)
+    common = {"image_size": 8, "patch_size": 4, "dim": 32, "depth": 2, "heads": 4, "latent_dim": 6}
+    model = UViT(**common) if module == "uvit" else LatentActionModel(**common)
+    attns = [m for m in model.modules() if m.__class__.__name__ == "Attention"]
+    assert len(attns) == (3 if module == "uvit" else 2)
+    for attn in attns:
+        w, d = attn.qkv.weight, 32
+        assert torch.equal(w[:d], w[d : 2 * d])  # W_q = W_k: q·k is a similarity from step 0
+        torch.testing.assert_close(attn.proj.weight @ w[2 * d :], -torch.eye(d), atol=1e-5, rtol=0)
+    assert 0.8 < float(model.pos_spatial.detach().std()) < 1.2  # unit-scale spatial code
+    vit = UViT(**common, init="vit") if module == "uvit" else LatentActionModel(**common, init="vit")
+    assert float(vit.pos_spatial.detach().std()) < 0.05
+    qkv = next(m for m in vit.modules() if m.__class__.__name__ == "Attention").qkv.weight
+    assert not torch.equal(qkv[:32], qkv[32:64])
+    with pytest.raises(ValueError, match="init scheme"):
+        UViT(**common, init="kaiming")

@@ -47,11 +47,9 @@ def save_tiny_claw(path: Path, stride: int = STRIDE) -> Path:
         input_features={CAMERA: PolicyFeature(FeatureType.VISUAL, (3, 64, 64))},
     )
     policy = ClawPolicy(cfg)
-    # A random LAM maps every pair to nearly the same latent; spreading the action head makes the
-    # labels depend on the frames, so pairing mistakes show up in the comparisons below.
-    with torch.no_grad():
-        for p in policy.model.lam.parameters():
-            p.mul_(4.0)
+    # The default (mimetic) init already gives an untrained LAM frame-dependent latents (mean
+    # pairwise cosine 0.98 on block-world pairs, vs 0.9995 with the ViT init), so pairing mistakes
+    # show up in the comparisons below.
     policy.save_pretrained(path)
     return path
 

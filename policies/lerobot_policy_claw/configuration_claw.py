@@ -15,6 +15,10 @@ from lerobot.configs.types import NormalizationMode
 from lerobot.optim.optimizers import AdamWConfig
 from lerobot.optim.schedulers import ConstantWithWarmupSchedulerConfig
 
+# Mirrors lerobot_claw.transformer.INIT_SCHEMES (kept here so this module imports no model code;
+# tests/test_claw_policy.py checks the two agree).
+INIT_SCHEMES = ("mimetic", "vit")
+
 # Fields filled from the preset when left at None, so `--policy.preset=small --policy.wm_depth=4`
 # takes the small preset and still honours the explicit override. Keys: ClawConfig field names.
 ARCHITECTURE_FIELDS = (
@@ -99,6 +103,9 @@ class ClawConfig(PreTrainedConfig):
         lam_dim / lam_depth / lam_heads: *preset* LAM ViT width, depth, heads (paper 512 / 8 / 8).
         wm_dim / wm_depth / wm_heads: *preset* U-ViT width, depth, heads (paper 512 / 12 / 8).
         mlp_ratio: *preset* Transformer MLP hidden width over model width (4, as in ViT / U-ViT).
+        init_scheme: Weight init of both networks (not in the paper): `mimetic` (xavier linears,
+            W_q = W_k and W_o W_v = -I attention, unit-scale spatial embedding; learns o_i-copying and
+            motion far sooner at small scale, docs/model.md) or `vit` (truncated-normal 0.02, U-ViT's).
         beta_0 / beta_1: VP-SDE linear β schedule end points (paper 0.1 / 20).
         num_sampling_steps: Euler steps of the probability-flow ODE sampler (paper 50).
         adversarial: Adversarial latent regularisation; False is the paper's "No Adv." ablation.
@@ -135,6 +142,7 @@ class ClawConfig(PreTrainedConfig):
     wm_depth: int | None = None
     wm_heads: int | None = None
     mlp_ratio: float | None = None
+    init_scheme: str = "mimetic"
 
     # Diffusion.
     beta_0: float = 0.1
@@ -206,6 +214,10 @@ class ClawConfig(PreTrainedConfig):
                 raise ClawConfigError(
                     f"--policy.{dim_name}={dim} is not divisible by --policy.{heads_name}={heads}"
                 )
+        if self.init_scheme not in INIT_SCHEMES:
+            raise ClawConfigError(
+                f"--policy.init_scheme={self.init_scheme!r} is not one of {', '.join(INIT_SCHEMES)}"
+            )
         if self.adversarial_steps < 1 or self.num_sampling_steps < 1:
             raise ClawConfigError("--policy.adversarial_steps and --policy.num_sampling_steps must be >= 1")
 

@@ -28,6 +28,7 @@ def build_model(config: ClawConfig) -> CLAW:
         "image_size": config.image_size,
         "patch_size": config.patch_size,
         "latent_dim": config.latent_dim,
+        "init": config.init_scheme,
     }
     lam = LatentActionModel(
         dim=config.lam_dim,
