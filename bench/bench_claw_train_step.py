@@ -122,7 +122,7 @@ def main() -> None:
         "--batch-size", type=int, default=None, help="default: paper 4 / small 32 (quick: 1 / 8); x8 on cuda"
     )
     parser.add_argument(
-        "--steps", type=int, default=None, help="timed steps after one warm-up (default 2, quick 1)"
+        "--steps", type=int, default=None, help="timed steps after one warm-up, best reported (default 5, quick 1)"
     )
     parser.add_argument(
         "--threads", type=int, default=None, help="torch.set_num_threads (default: torch's choice)"
@@ -137,7 +137,7 @@ def main() -> None:
         torch.set_num_threads(args.threads)
     kept = False if args.default_malloc else keep_freed_memory()
     print(f"glibc malloc keeps freed memory: {kept}" + ("" if kept or args.default_malloc else " (not glibc)"))
-    steps = args.steps or (1 if args.quick else 2)
+    steps = args.steps or (1 if args.quick else 5)
     devices = args.devices or (["cpu", "cuda"] if torch.cuda.is_available() else ["cpu"])
     rows = []
     for device in devices:

@@ -95,12 +95,12 @@ def attention(q: Tensor, k: Tensor, v: Tensor, mask: Tensor | None = None) -> Te
 class Attention(nn.Module):
     """Multi-head self-attention; `mask` is a boolean (L, L) or (B, 1, L, L), True = may attend."""
 
-    def __init__(self, dim: int, heads: int):
+    def __init__(self, dim: int, heads: int, qkv_bias: bool = True):
         super().__init__()
         if dim % heads != 0:
             raise ValueError(f"embedding dim {dim} must be divisible by the number of heads {heads}")
         self.heads = heads
-        self.qkv = nn.Linear(dim, 3 * dim)
+        self.qkv = nn.Linear(dim, 3 * dim, bias=qkv_bias)
         self.proj = nn.Linear(dim, dim)
 
     def forward(self, x: Tensor, mask: Tensor | None = None, attend: AttendFn | None = None) -> Tensor:
@@ -129,11 +129,11 @@ class Mlp(nn.Module):
 class Block(nn.Module):
     """Pre-norm transformer block; with `skip=True` it first fuses a U-ViT long skip (concat + linear)."""
 
-    def __init__(self, dim: int, heads: int, mlp_ratio: float = 4.0, skip: bool = False):
+    def __init__(self, dim: int, heads: int, mlp_ratio: float = 4.0, skip: bool = False, qkv_bias: bool = True):
         super().__init__()
         self.skip_linear = nn.Linear(2 * dim, dim) if skip else None
         self.norm1 = nn.LayerNorm(dim)
-        self.attn = Attention(dim, heads)
+        self.attn = Attention(dim, heads, qkv_bias)
         self.norm2 = nn.LayerNorm(dim)
         self.mlp = Mlp(dim, int(dim * mlp_ratio))
 

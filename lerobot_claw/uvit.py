@@ -160,9 +160,12 @@ class UViT(nn.Module):
         self.pos_action = nn.Parameter(torch.zeros(1, max_actions, dim))
         self.pos_spatial = nn.Parameter(torch.zeros(1, 1, self.num_patches, dim))
         self.pos_frame = nn.Parameter(torch.zeros(1, max_actions + 1, 1, dim))
-        self.in_blocks = nn.ModuleList(Block(dim, heads, mlp_ratio) for _ in range(depth // 2))
-        self.mid_block = Block(dim, heads, mlp_ratio)
-        self.out_blocks = nn.ModuleList(Block(dim, heads, mlp_ratio, skip=True) for _ in range(depth // 2))
+        # No QKV bias, as U-ViT (qkv_bias=False); it also spares each block an addmm bias pass.
+        self.in_blocks = nn.ModuleList(Block(dim, heads, mlp_ratio, qkv_bias=False) for _ in range(depth // 2))
+        self.mid_block = Block(dim, heads, mlp_ratio, qkv_bias=False)
+        self.out_blocks = nn.ModuleList(
+            Block(dim, heads, mlp_ratio, skip=True, qkv_bias=False) for _ in range(depth // 2)
+        )
         self.norm = nn.LayerNorm(dim)
         self.decoder_pred = nn.Linear(dim, patch_dim)
         self.final_layer = nn.Conv2d(in_channels, in_channels, 3, padding=1) if final_conv else nn.Identity()

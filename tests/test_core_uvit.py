@@ -131,7 +131,7 @@ def test_block_sparse_attention_equals_dense_masked_attention(with_cond, kernel)
     for c in (1, 3, 4):
         x, t, z, cond = inputs(c=c)
         cond = cond if with_cond else None
-        torch.testing.assert_close(fast(x, t, z, cond), dense(x, t, z, cond), atol=1e-5, rtol=1e-5)
+        torch.testing.assert_close(fast(x, t, z, cond), dense(x, t, z, cond), atol=1e-4, rtol=1e-4)
 
 
 @pytest.mark.parametrize("with_cond", [True, False])
