@@ -44,13 +44,8 @@ class LatentActionModel(nn.Module):
         self.head = nn.Sequential(
             nn.Linear(dim, dim), nn.GELU(), nn.Linear(dim, latent_dim)
         )
-        init_transformer(self, list(self.blocks), init)
-        for p in (self.pos_spatial, self.pos_temporal, self.action_token):
-            nn.init.trunc_normal_(p, std=0.02)
-        if init == "mimetic":
-            # A unit-scale spatial code, as large as the normalised content, so that the same place in
-            # the two frames is recognisable to the mimetic q = k attention from the first step.
-            nn.init.normal_(self.pos_spatial, std=1.0)
+        tables = [self.pos_spatial, self.pos_temporal, self.action_token]
+        init_transformer(self, list(self.blocks), tables, self.pos_spatial, init)
 
     def forward(self, o_prev: Tensor, o_next: Tensor) -> Tensor:
         """(B, C, H, W) x2 in [-1, 1] -> (B, latent_dim) with unit ℓ2 norm."""

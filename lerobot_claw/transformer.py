@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
+from functools import partial
 
 import torch
 import torch.nn.functional as F
@@ -186,21 +187,14 @@ def timestep_embedding(t: Tensor, dim: int, max_period: float = 10000.0) -> Tens
 INIT_SCHEMES = ("mimetic", "vit")
 
 
-def init_weights(module: nn.Module) -> None:
-    """ViT-style init (the "vit" scheme): truncated-normal(0.02) linears, zero biases, unit LayerNorms."""
+def init_weights(module: nn.Module, linear_init: Callable[[Tensor], object] | None = None) -> None:
+    """Linears by `linear_init` (default ViT-style truncated-normal 0.02), zero biases, unit
+    LayerNorms; for `Module.apply`, e.g. `partial(init_weights, linear_init=nn.init.xavier_uniform_)`."""
     if isinstance(module, nn.Linear):
-        nn.init.trunc_normal_(module.weight, std=0.02)
-        if module.bias is not None:
-            nn.init.zeros_(module.bias)
-    elif isinstance(module, nn.LayerNorm):
-        nn.init.ones_(module.weight)
-        nn.init.zeros_(module.bias)
-
-
-def init_weights_xavier(module: nn.Module) -> None:
-    """DiT/MAE-style init: xavier-uniform linears, zero biases, unit LayerNorms."""
-    if isinstance(module, nn.Linear):
-        nn.init.xavier_uniform_(module.weight)
+        if linear_init is None:
+            nn.init.trunc_normal_(module.weight, std=0.02)
+        else:
+            linear_init(module.weight)
         if module.bias is not None:
             nn.init.zeros_(module.bias)
     elif isinstance(module, nn.LayerNorm):
@@ -226,15 +220,25 @@ def mimetic_attention_init(attn: Attention) -> None:
     attn.proj.weight.copy_(-vo.T)
 
 
-def init_transformer(module: nn.Module, blocks: list[nn.Module], scheme: str) -> None:
-    """Applies an init scheme to a whole network: "mimetic" (default: xavier linears plus mimetic
-    attention in every block) or "vit" (truncated-normal 0.02, timm/U-ViT)."""
+def init_transformer(
+    module: nn.Module, blocks: list[nn.Module], tables: list[nn.Parameter], spatial: nn.Parameter, scheme: str
+) -> None:
+    """Applies an init scheme to a whole network: "mimetic" (default: xavier linears, mimetic
+    attention in every block, the spatial positional table `spatial` at std 1) or "vit"
+    (truncated-normal 0.02, timm/U-ViT). `tables` are all learned embeddings, `spatial` among them."""
     if scheme not in INIT_SCHEMES:
         raise ValueError(f"init scheme must be one of {INIT_SCHEMES}, got {scheme!r}")
-    module.apply(init_weights if scheme == "vit" else init_weights_xavier)
-    if scheme == "mimetic":
+    mimetic = scheme == "mimetic"
+    module.apply(partial(init_weights, linear_init=nn.init.xavier_uniform_) if mimetic else init_weights)
+    if mimetic:
         for block in blocks:
             mimetic_attention_init(block.attn)
+    for table in tables:
+        nn.init.trunc_normal_(table, std=0.02)
+    if mimetic:
+        # A unit-scale spatial code, as large as the normalised content, so that the same place in
+        # another frame (or in o_i) is recognisable to the q = k attention from the first step.
+        nn.init.normal_(spatial, std=1.0)
 
 
 def check_image_geometry(image_size: int, patch_size: int) -> None:

@@ -169,13 +169,10 @@ class UViT(nn.Module):
         self.norm = nn.LayerNorm(dim)
         self.decoder_pred = nn.Linear(dim, patch_dim)
         self.final_layer = nn.Conv2d(in_channels, in_channels, 3, padding=1) if final_conv else nn.Identity()
-        init_transformer(self, [*self.in_blocks, self.mid_block, *self.out_blocks], init)
-        for p in (self.pos_action, self.pos_spatial, self.pos_frame):
-            nn.init.trunc_normal_(p, std=0.02)
-        if init == "mimetic":
-            # o_i and the noisy frames share this table: at unit scale a noisy patch finds the o_i patch
-            # at its own place through the q = k attention, the copy path the model needs first.
-            nn.init.normal_(self.pos_spatial, std=1.0)
+        # o_i and the noisy frames share pos_spatial: under "mimetic" (unit scale) a noisy patch finds
+        # the o_i patch at its own place through the q = k attention, the copy path learned first.
+        blocks = [*self.in_blocks, self.mid_block, *self.out_blocks]
+        init_transformer(self, blocks, [self.pos_action, self.pos_spatial, self.pos_frame], self.pos_spatial, init)
         if zero_init_output:
             nn.init.zeros_(self.decoder_pred.weight)
             nn.init.zeros_(self.decoder_pred.bias)
