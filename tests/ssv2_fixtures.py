@@ -10,6 +10,7 @@ import json
 from pathlib import Path
 
 import numpy as np
+from tiny_policies import TINY_CLAW_FLAGS
 
 TEMPLATES = [
     "Pushing [something] from left to right",
@@ -132,9 +133,8 @@ def read_episodes(
     return episodes
 
 
-TINY_CLAW = ["--policy.type=claw", "--policy.preset=small", "--policy.image_size=16", "--policy.lam_dim=32",
-             "--policy.lam_depth=1", "--policy.lam_heads=2", "--policy.wm_dim=32", "--policy.wm_depth=2",
-             "--policy.wm_heads=2", "--policy.diagnostics_freq=0", "--policy.adversarial_steps=10",
+TINY_CLAW = ["--policy.type=claw", *TINY_CLAW_FLAGS, "--policy.image_size=16", "--policy.diagnostics_freq=0",
+             "--policy.adversarial_steps=10",
              "--policy.device=cpu", "--wandb.enable=false", "--num_workers=0", "--batch_size=4", "--log_freq=1"]  # fmt: skip
 
 

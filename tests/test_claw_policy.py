@@ -24,22 +24,13 @@ from lerobot_policy_claw.configuration_claw import ClawConfig, ClawConfigError
 from lerobot_policy_claw.diagnostics import LATENT_METERS, SAMPLING_METERS
 from lerobot_policy_claw.modeling_claw import ClawPolicy
 from lerobot_policy_claw.processor_claw import ClawResizeImagesProcessorStep, resize_frames
+from tiny_policies import TINY_CLAW_KW
 
 from lerobot_claw import adversarial_weight
 
 CAM = "observation.images.front"
 # Smaller than the small preset still, so each test runs in well under a second of model time.
-TINY = dict(
-    preset="small",
-    image_size=16,
-    lam_dim=32,
-    lam_depth=1,
-    lam_heads=2,
-    wm_dim=32,
-    wm_depth=2,
-    wm_heads=2,
-    device="cpu",
-)
+TINY = dict(**TINY_CLAW_KW, image_size=16, device="cpu")
 
 
 def tiny_config(**overrides) -> ClawConfig:
@@ -123,8 +114,9 @@ def test_bad_numbers_fail_when_the_config_is_built(overrides, message):
 
 
 def test_init_scheme_names_match_the_model_code():
-    from lerobot_claw.transformer import INIT_SCHEMES
     from lerobot_policy_claw import configuration_claw
+
+    from lerobot_claw.transformer import INIT_SCHEMES
 
     assert configuration_claw.INIT_SCHEMES == INIT_SCHEMES
 

@@ -12,20 +12,15 @@ from pathlib import Path
 import pytest
 from conftest import run_cli
 from safetensors.torch import load_file
+from tiny_policies import TINY_CLAW_FLAGS
 
 from lerobot_claw import adversarial_weight
 
 pytestmark = pytest.mark.slow
 
 TINY_FLAGS = [
-    "--policy.preset=small",
+    *TINY_CLAW_FLAGS,
     "--policy.image_size=16",
-    "--policy.lam_dim=32",
-    "--policy.lam_depth=1",
-    "--policy.lam_heads=2",
-    "--policy.wm_dim=32",
-    "--policy.wm_depth=2",
-    "--policy.wm_heads=2",
     "--policy.diagnostics_freq=2",
     "--policy.diagnostics_num_steps=2",
     "--policy.adversarial_steps=10",

@@ -21,8 +21,8 @@ from claw_dataset_tools.relabel_lib import (
     target_indices,
 )
 from conftest import cli, run_cli
-from tiny_policies import TINY_ACT_FLAGS
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
+from tiny_policies import TINY_ACT_FLAGS, TINY_ACT_KW, TINY_CLAW_KW
 
 CAMERA = "observation.images.front"
 STRIDE = 2
@@ -35,15 +35,9 @@ def save_tiny_claw(path: Path, stride: int = STRIDE) -> Path:
 
     torch.manual_seed(0)
     cfg = ClawConfig(
-        preset="small",
+        **TINY_CLAW_KW,
         device="cpu",
         frame_stride=stride,
-        lam_dim=32,
-        lam_depth=1,
-        lam_heads=2,
-        wm_dim=32,
-        wm_depth=2,
-        wm_heads=2,
         input_features={CAMERA: PolicyFeature(FeatureType.VISUAL, (3, 64, 64))},
     )
     policy = ClawPolicy(cfg)
@@ -256,14 +250,7 @@ def test_bad_inputs_fail_clearly(block_world_with_actions, claw_ckpt, tmp_path):
         ClawActConfig(
             input_features={CAMERA: PolicyFeature(FeatureType.VISUAL, (3, 64, 64))},
             output_features={"action": PolicyFeature(FeatureType.ACTION, (32,))},
-            pretrained_backbone_weights=None,
-            dim_model=32,
-            dim_feedforward=64,
-            n_heads=2,
-            n_encoder_layers=1,
-            n_vae_encoder_layers=1,
-            chunk_size=4,
-            n_action_steps=4,
+            **TINY_ACT_KW,
             device="cpu",
         )
     ).save_pretrained(act_dir)

@@ -12,15 +12,11 @@ import json
 import numpy as np
 import pytest
 import torch
-
 from claw_pipeline.rrd import blueprint_count, images, read_rrd, scalars
 from conftest import run_cli
+from tiny_policies import TINY_CLAW_FLAGS
 
-TINY_CLAW = [
-    "--policy.type=claw", "--policy.preset=small", "--policy.lam_dim=32", "--policy.lam_depth=1",
-    "--policy.lam_heads=2", "--policy.wm_dim=32", "--policy.wm_depth=2", "--policy.wm_heads=2",
-    "--policy.num_sampling_steps=2", "--policy.diagnostics_freq=0",
-]
+TINY_CLAW = ["--policy.type=claw", *TINY_CLAW_FLAGS, "--policy.num_sampling_steps=2", "--policy.diagnostics_freq=0"]
 COMMON = ["--num_workers=0", "--policy.device=cpu", "--wandb.enable=false", "--policy.push_to_hub=false"]
 HORIZON, TOP_K = 3, 3
 

@@ -1,4 +1,15 @@
-"""The tiny ACT dimensions the claw_act tests share, as config kwargs and as lerobot-train flags."""
+"""The tiny CLAW and ACT dimensions the tests share, as config kwargs and as lerobot-train flags."""
+
+# The small preset shrunk to one LAM block and the shallowest U-ViT: model time well under a second.
+TINY_CLAW_KW = dict(
+    preset="small",
+    lam_dim=32,
+    lam_depth=1,
+    lam_heads=2,
+    wm_dim=32,
+    wm_depth=2,
+    wm_heads=2,
+)
 
 TINY_ACT_KW = dict(
     dim_model=32,
@@ -19,3 +30,4 @@ def policy_flags(kwargs: dict) -> list[str]:
 
 
 TINY_ACT_FLAGS = policy_flags(TINY_ACT_KW)
+TINY_CLAW_FLAGS = policy_flags(TINY_CLAW_KW)
