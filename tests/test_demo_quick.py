@@ -31,7 +31,10 @@ def test_quick_demo_writes_a_full_report(quick_run):
             cell = report["table3"][row][task]
             # Measured: one score per lerobot-eval trial, each a valid stage count.
             assert cell["n"] == trials and len(cell["scores"]) == trials
-            assert all(0 <= s <= (3 if task == "push_and_cover_duck" else 1) for s in cell["scores"])
+            # Each score is a whole number of stages (0/1, Push-Cover 0-3); the mean is theirs.
+            stages = range((3 if task == "push_and_cover_duck" else 1) + 1)
+            assert all(s in stages for s in cell["scores"]), cell
+            assert cell["mean"] == sum(cell["scores"]) / trials, cell
             assert math.isfinite(cell["mean"]) and math.isfinite(cell["std"])
             eval_info = json.loads((out / "eval" / f"{row}_{task}" / "eval_info.json").read_text())
             assert cell["scores"] == eval_info["per_task"][0]["metrics"]["sum_rewards"]
