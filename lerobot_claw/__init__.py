@@ -6,6 +6,16 @@ from .lam import LatentActionModel
 from .metrics import effective_rank, mean_pairwise_cosine, psnr
 from .planner import CEMResult, mpc_cem, nearest_neighbour_actions, run_mpc
 from .presets import PRESETS, build_claw
+from .probes import (
+    chance_action_error,
+    episode_split,
+    nearest_neighbour_action_error,
+    pca_apply,
+    pca_fit,
+    pixel_difference_features,
+    r2_score,
+    ridge_probe,
+)
 from .runtime import keep_freed_memory
 from .sampler import probability_flow_sample, sample_from_generator
 from .transformer import set_attention_kernel
@@ -21,14 +31,22 @@ __all__ = [
     "UViT",
     "adversarial_weight",
     "build_claw",
+    "chance_action_error",
     "effective_rank",
+    "episode_split",
     "grad_reverse",
     "keep_freed_memory",
     "mean_pairwise_cosine",
     "mpc_cem",
+    "nearest_neighbour_action_error",
     "nearest_neighbour_actions",
+    "pca_apply",
+    "pca_fit",
+    "pixel_difference_features",
     "probability_flow_sample",
     "psnr",
+    "r2_score",
+    "ridge_probe",
     "run_mpc",
     "sample_from_generator",
     "set_attention_kernel",
