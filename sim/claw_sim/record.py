@@ -6,7 +6,9 @@
 Demo mode writes `observation.images.front`, `observation.state` and `action` with the task's
 instruction as the task text, keeping only successful demos unless `--keep_failed=true`. Play mode
 writes `observation.images.front` only (task text `play <embodiment>`), so arm and hand play share
-their features and can be merged.
+their features and can be merged. `--record_actions=true` also writes play's `observation.state` and
+`action` (the same features as demo mode): held-out play for evaluation, e.g. `claw-diagnose`'s
+action probe; do not merge it into action-free training play.
 
 Seeds: episode attempts use seeds `--seed`, `--seed`+1, ...; a failed demo's seed is skipped (and
 listed). Every kept episode's seed is in `<root>/meta/claw_sim_record.json`, so it can be replayed.
@@ -56,6 +58,7 @@ class RecordConfig:
     keep_failed: bool = False  # demo mode: also keep demos that did not reach every stage
     max_attempts: int | None = None  # demo mode: give up after this many seeds; None: 3 x episodes
     part_size: int = 10  # episodes per resumable part
+    record_actions: bool = False  # play mode: also write observation.state and action (for evaluation only)
 
     def validate(self) -> None:
         if self.root is None:
@@ -66,6 +69,8 @@ class RecordConfig:
             raise ValueError(f"--mode={self.mode!r}: choose demo or play")
         if self.embodiment not in STATE_NAMES:
             raise ValueError(f"--embodiment={self.embodiment!r}: choose one of {sorted(STATE_NAMES)}")
+        if self.record_actions and self.mode != "play":
+            raise ValueError("--record_actions=true is a play-mode flag (demo mode always writes the actions); add --mode=play")
         for name in ("episodes", "image_size", "play_steps", "part_size"):
             if getattr(self, name) < 1:
                 raise ValueError(f"--{name}={getattr(self, name)} must be at least 1")
@@ -74,7 +79,7 @@ class RecordConfig:
 def dataset_features(cfg: RecordConfig) -> dict:
     size = (cfg.image_size, cfg.image_size, 3)
     features = {CAMERA_KEY: {"dtype": "video", "shape": size, "names": ["height", "width", "channels"]}}
-    if cfg.mode == "demo":
+    if cfg.mode == "demo" or cfg.record_actions:
         names = STATE_NAMES[cfg.embodiment]
         features["observation.state"] = {"dtype": "float32", "shape": (len(names),), "names": names}
         features["action"] = {"dtype": "float32", "shape": (4,), "names": ACTION_NAMES}
@@ -111,17 +116,19 @@ def _record_episode(env, cfg: RecordConfig, seed: int) -> tuple[dict, list[dict]
     from claw_sim.teleop import run_episode, run_play
 
     frames: list[dict] = []
+    with_actions = cfg.mode == "demo" or cfg.record_actions
+
+    def keep(obs, action):
+        # `obs` is the observation the action was chosen from; the action moves it to the next frame.
+        frame = {CAMERA_KEY: obs["pixels"]["front"]}
+        if with_actions:
+            frame.update({"observation.state": obs["agent_pos"], "action": np.asarray(action, np.float32)})
+        frames.append(frame)
+
     if cfg.mode == "demo":
-
-        def keep(obs, action):
-            frames.append(
-                {CAMERA_KEY: obs["pixels"]["front"], "observation.state": obs["agent_pos"],
-                 "action": np.asarray(action, np.float32)}
-            )
-
         result = run_episode(env, seed, max_steps=cfg.max_steps, on_step=keep)
     else:
-        result = run_play(env, seed, cfg.play_steps, on_step=lambda obs, _: frames.append({CAMERA_KEY: obs["pixels"]["front"]}))
+        result = run_play(env, seed, cfg.play_steps, on_step=keep)
         result.update(score=0, success=True)
     return result, frames
 
