@@ -16,6 +16,8 @@ from lerobot.policies.act.configuration_act import ACTConfig
 from lerobot.utils.constants import OBS_STATE
 
 STAGES = ("pretrain", "finetune", "scratch")
+# ResNet stages that can end ACT's backbone (torchvision names), earliest first.
+BACKBONE_LAYERS = ("layer1", "layer2", "layer3", "layer4")
 
 
 @PreTrainedConfig.register_subclass("claw_act")
@@ -32,6 +34,11 @@ class ClawActConfig(ACTConfig):
             (the same architecture trained on robot actions without pretraining).
         freeze_backbone: Freeze the ResNet backbone (no gradients, not in the optimizer). `None` means the
             stage default: frozen in `finetune`, trained in `pretrain` and `scratch`.
+        backbone_layer: The ResNet stage whose output is ACT's image feature map: `layer4` (ACT's choice,
+            the default: stride 32, a 2x2 map for a 64x64 image), or `layer3` / `layer2` / `layer1`
+            (strides 16 / 8 / 4: 4x4 / 8x8 / 16x16 maps at 64 px). The stages after it are dropped, so an
+            earlier cut is also cheaper. It is an architecture field: a fine-tune inherits it from the
+            pretrain checkpoint, and the scratch row must be given the same value.
         optimizer_lr / optimizer_lr_backbone / optimizer_weight_decay: the paper's pretraining recipe
             (Adam, lr 1e-4): ACT's AdamW with weight decay 0 is Adam. Batch size 32 and 100 epochs are
             lerobot-train flags (`--batch_size=32 --steps=...`), see docs/claw_act.md.
@@ -42,6 +49,7 @@ class ClawActConfig(ACTConfig):
 
     stage: str = "pretrain"
     freeze_backbone: bool | None = None
+    backbone_layer: str = "layer4"
 
     # Paper: Adam, lr 1e-4 (ACT's defaults are 1e-5 with weight decay 1e-4).
     optimizer_lr: float = 1e-4
@@ -63,6 +71,10 @@ class ClawActConfig(ACTConfig):
         super().__post_init__()
         if self.stage not in STAGES:
             raise ValueError(f"--policy.stage must be one of {', '.join(STAGES)}; got {self.stage!r}.")
+        if self.backbone_layer not in BACKBONE_LAYERS:
+            raise ValueError(
+                f"--policy.backbone_layer must be one of {', '.join(BACKBONE_LAYERS)}; got {self.backbone_layer!r}."
+            )
         # The ACTION mode is owned by the stage. Latent targets must stay on the unit sphere (a
         # MEAN_STD-normalised latent is not unit-norm, so the projected head could not fit it), while
         # real robot actions need their scale removed. A finetune config parsed from a pretrain

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import json
 import logging
+from collections import OrderedDict
 from pathlib import Path
 
 import numpy as np
@@ -28,6 +29,7 @@ from lerobot.utils.constants import ACTION, OBS_ENV_STATE, OBS_STATE
 from lerobot.utils.device_utils import resolve_safetensors_device
 from safetensors.torch import load_file
 from torch import Tensor, nn
+from torchvision.models._utils import IntermediateLayerGetter
 
 from lerobot_policy_claw.configuration_claw_act import ClawActConfig
 
@@ -81,6 +83,8 @@ class ClawActPolicy(ACTPolicy):
         finally:
             config.pretrained_backbone_weights = backbone_weights
 
+        if config.backbone_layer != "layer4" and hasattr(self.model, "backbone"):
+            _cut_backbone(self.model, config.backbone_layer)
         if config.project_to_sphere:
             head = self.model.action_head
             self.model.action_head = SphereLinear(head.in_features, head.out_features)
@@ -193,6 +197,27 @@ class ClawActPolicy(ACTPolicy):
             logger.warning("claw_act load from %s: missing %s, unexpected %s", where, missing, unexpected)
         model.reinitialised_keys = list(missing)
         return model
+
+
+def _cut_backbone(model: nn.Module, layer: str) -> None:
+    """Ends ACT's ResNet at `layer` and re-sizes the 1x1 projection of its feature map.
+
+    The kept stages are the same modules (same parameter names and weights, ImageNet ones included);
+    the stages after `layer` are dropped. The projection gets the new channel count and a fresh
+    (PyTorch default) initialisation, as ACT gives it.
+    """
+    kept = {}
+    for name, module in model.backbone.named_children():
+        kept[name] = module
+        if name == layer:
+            break
+    else:
+        raise ValueError(f"backbone has no stage {layer!r}: {list(model.backbone)}")
+    model.backbone = IntermediateLayerGetter(nn.Sequential(OrderedDict(kept)), return_layers={layer: "feature_map"})
+    stage = kept[layer]
+    channels = stage[-1].conv3.out_channels if hasattr(stage[-1], "conv3") else stage[-1].conv2.out_channels
+    old = model.encoder_img_feat_input_proj
+    model.encoder_img_feat_input_proj = nn.Conv2d(channels, old.out_channels, kernel_size=1)
 
 
 def _checkpoint_identity(model_file: str) -> tuple[str | None, str | None]:
