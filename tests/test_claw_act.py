@@ -9,6 +9,7 @@ from __future__ import annotations
 import json
 import os
 import re
+import shlex
 import shutil
 import subprocess
 import sys
@@ -421,6 +422,65 @@ def test_mismatched_checkpoints_fail_clearly(tmp_path, pretrain_run, scratch_run
     # finetune without any checkpoint.
     with pytest.raises(CheckpointMismatchError, match="--policy.path=<claw_act pretrain run>"):
         ClawActPolicy(tiny_config("finetune", 2, True))
+
+
+def test_lerobot_train_policy_path_of_another_type_with_stage_gets_the_claw_act_message(tmp_path):
+    """`--policy.path=<act | claw checkpoint> --policy.stage=finetune` through the real lerobot-train.
+
+    LeRobot parses `--stage` against the checkpoint's own config class (no such field) and would stop
+    with argparse's "unrecognized arguments"; the plugin's start-up check answers first, before any
+    dataset is read (the dataset given here does not exist).
+    """
+    demos = ["--dataset.repo_id=local/robot_demos", f"--dataset.root={tmp_path / 'no_such_dataset'}"]
+    plain_act, claw = save_plain_act(tmp_path / "plain_act"), save_claw_like(tmp_path / "claw")
+    for ckpt, found in (
+        (plain_act, "a plain LeRobot 'act' checkpoint, not a claw_act one"),
+        (claw, "a CLAW latent action / world model checkpoint (type 'claw'), not a claw_act policy"),
+    ):
+        out = tmp_path / f"out_{ckpt.name}"
+        rest = [*demos, *RUN, "--steps=2", f"--output_dir={out}"]
+        argv = ["lerobot-train", f"--policy.path={ckpt}", "--policy.stage=finetune", *rest]
+        proc = run_cli(argv, check=False, timeout=300)
+        err = proc.stderr
+        assert proc.returncode == 2 and "unrecognized arguments" not in err, err[-3000:]
+        # What was found, what is needed, and the command that works (the user's other flags kept).
+        assert f"lerobot-train: error: --policy.path={ckpt} is {found}; " in err, err
+        assert "its config.json has no --policy.stage." in err
+        assert "--policy.stage=finetune needs a claw_act *pretrain* checkpoint" in err
+        pretrain_ckpt = "<claw_act pretrain run>/checkpoints/last/pretrained_model"
+        finetune = shlex.join([argv[0], f"--policy.path={pretrain_ckpt}", "--policy.stage=finetune", *rest])
+        assert finetune in err, err
+        if ckpt == plain_act:  # as ACT: the same command without the claw_act flag
+            as_act = shlex.join([*argv[:2], *rest, "--policy.push_to_hub=false"])
+            assert f"without --policy.stage: {as_act}\n" in err, err
+        else:
+            assert f"1. claw-relabel --policy.path={ckpt} --dataset.repo_id=<play>" in err, err
+        assert not out.exists()  # stopped before training set anything up
+
+
+def test_start_up_check_leaves_other_command_lines_to_lerobot(tmp_path, capsys):
+    """The check fires only for a lerobot CLI, a non-claw_act checkpoint and a claw_act-only flag."""
+    from lerobot_policy_claw.cli_checks import check_policy_path_overrides
+
+    act_dir = save_plain_act(tmp_path / "plain_act")
+    claw_act_dir = tmp_path / "claw_act"
+    claw_act_dir.mkdir()
+    ClawActConfig(device="cpu")._save_pretrained(claw_act_dir)
+    stage = "--policy.stage=finetune"
+    for argv in (
+        ["lerobot-train", f"--policy.path={claw_act_dir}", stage],  # LeRobot parses it
+        ["lerobot-train", f"--policy.path={act_dir}", "--policy.dim_model=32"],  # an ACT field
+        ["claw-relabel", f"--policy.path={act_dir}", stage],  # not a lerobot CLI
+        ["lerobot-train", f"--policy.path={tmp_path / 'missing'}", stage],  # LeRobot's own error
+    ):
+        assert check_policy_path_overrides(argv) is None, argv
+    # The two-token form (`--policy.stage finetune`), and the value is dropped from the suggestion too.
+    two_tokens = ["lerobot-train", "--policy.path", str(act_dir), "--policy.stage", "finetune"]
+    with pytest.raises(SystemExit) as exit_info:
+        check_policy_path_overrides(two_tokens)
+    err = capsys.readouterr().err
+    assert exit_info.value.code == 2 and "has no --policy.stage." in err, err
+    assert f"--policy.stage: lerobot-train --policy.path {act_dir} --policy.push_to_hub=false\n" in err
 
 
 def test_scratch_trains_everything_on_robot_actions(scratch_run):
