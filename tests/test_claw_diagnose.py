@@ -1,5 +1,6 @@
 """`claw-diagnose` on the checkpoint lerobot-train wrote: every meter in the JSON, the same figures
-as the library call, and a clear error without a checkpoint."""
+as the library call, the action probe on a dataset with actions (absent without), and a clear error
+without a checkpoint."""
 
 from __future__ import annotations
 
@@ -7,9 +8,12 @@ import json
 import math
 from pathlib import Path
 
+import numpy as np
 import pytest
+import torch
 from lerobot.configs.default import DatasetConfig
 from lerobot.configs.policies import PreTrainedConfig
+from lerobot_policy_claw.action_probe import PROBE_KEYS, pair_starts, pair_targets
 from lerobot_policy_claw.diagnostics import LATENT_METERS, SAMPLING_METERS
 from lerobot_policy_claw.scripts.claw_diagnose import DiagnoseConfig, diagnose
 from test_claw_train_cli import claw_cli, trained_run
@@ -41,6 +45,9 @@ def test_claw_diagnose_writes_every_meter(tmp_path_factory, tmp_path, block_worl
     assert result["psnr_copy_first"] > 15.0
     assert (result["num_samples"], result["num_steps"], result["train_step"]) == (6, 3, 4)
     assert result["image_key"] == "observation.images.front"
+    # No action column: no probe keys, and a note that says why.
+    assert not set(PROBE_KEYS) & set(result)
+    assert "has no 'action' column" in result["action_probe_note"] and "--record_actions=true" in proc.stdout
 
     # The library call behind the CLI gives the same figures (fixed seed: deterministic meters).
     cfg = DiagnoseConfig(
@@ -60,3 +67,55 @@ def test_claw_diagnose_without_checkpoint_says_which_flag(block_world_dataset):
     repo_id, root = block_world_dataset
     proc = claw_cli(["claw-diagnose", f"--dataset.repo_id={repo_id}", f"--dataset.root={root}"], check=False)
     assert proc.returncode != 0 and "needs --policy.path" in proc.stderr
+
+
+def _finite_per_dim(values: dict, names: list[str]) -> None:
+    assert list(values) == names
+    assert all(v is not None and math.isfinite(v) for v in values.values()), values
+
+
+def test_claw_diagnose_action_probe_on_a_dataset_with_actions(tmp_path_factory, tmp_path, block_world_with_actions):
+    """The block world with `action` (vx, vy) and `observation.state` (x, y): 4 episodes x 24 frames."""
+    repo_id, root = block_world_with_actions
+    model_dir = trained_run(tmp_path_factory, block_world_with_actions) / "checkpoints" / "000004" / "pretrained_model"
+    out = tmp_path / "probe.json"
+    proc = claw_cli(
+        ["claw-diagnose", f"--policy.path={model_dir}", f"--dataset.repo_id={repo_id}", f"--dataset.root={root}",
+         "--dataset.video_backend=pyav", "--num_samples=2", "--num_steps=2", "--max_probe_pairs=40", f"--output={out}"],
+        timeout=600,
+    )  # fmt: skip
+    result = json.loads(out.read_text())
+    probe, anchor, leak = result["action_probe"], result["pixel_anchor"], result["leakage_probe"]
+    for values in (probe["r2"], probe["nn_error"], probe["nn_error_chance"], anchor["r2"]):
+        _finite_per_dim(values, ["vx", "vy"])
+    for values in (leak["r2"], leak["pixel_anchor_r2"]):
+        _finite_per_dim(values, ["x", "y"])
+    assert probe["mean_r2_xyz"] == pytest.approx(np.mean(list(probe["r2"].values())))  # < 3 dims: all of them
+    # latent_dim components, capped by the train pairs the PCA is fitted on.
+    assert anchor["pca_components"] == min(32, probe["n_train_pairs"]) and anchor["image_size"] == 16
+    assert probe["frame_stride"] == 1
+    assert probe["n_train_pairs"] + probe["n_test_pairs"] == 40  # 92 pairs subsampled evenly
+    assert (probe["n_train_episodes"], probe["n_test_episodes"]) == (3, 1)
+    assert "action_probe_note" not in result
+    for text in ("action_probe R²", "pixel_anchor R²", "leakage_probe R²", "NN lookup"):
+        assert text in proc.stdout, text
+
+    # Every pair by default: 4 episodes x 23 pairs, the last episode held out.
+    cfg = DiagnoseConfig(
+        dataset=DatasetConfig(repo_id=repo_id, root=str(root), video_backend="pyav"),
+        policy=PreTrainedConfig.from_pretrained(model_dir), num_samples=2, num_steps=2,
+    )  # fmt: skip
+    cfg.policy.pretrained_path = Path(model_dir)
+    again = diagnose(cfg)["action_probe"]
+    assert (again["n_train_pairs"], again["n_test_pairs"]) == (69, 23)
+
+
+def test_probe_pairs_stay_inside_episodes_and_average_their_window():
+    episodes = np.array([0, 0, 0, 0, 1, 1, 1, 2, 2])
+    frames = np.array([0, 1, 2, 3, 0, 1, 2, 0, 1])
+    assert pair_starts(episodes, frames, 1, 100).tolist() == [0, 1, 2, 4, 5, 7]
+    assert pair_starts(episodes, frames, 2, 100).tolist() == [0, 1, 4]
+    assert pair_starts(episodes, frames, 4, 100).tolist() == []
+    assert pair_starts(episodes, frames, 1, 3).tolist() == [0, 2, 7]  # evenly subsampled
+    actions = torch.arange(18, dtype=torch.float64).reshape(9, 2)
+    assert pair_targets(actions, np.array([0, 4]), 2).tolist() == [[1.0, 2.0], [9.0, 10.0]]

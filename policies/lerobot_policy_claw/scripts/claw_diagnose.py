@@ -12,7 +12,9 @@ Examples:
 
 The JSON holds every key of `diagnostics.SAMPLING_METERS` and `diagnostics.LATENT_METERS` plus the
 run description (`checkpoint`, `dataset`, `image_key`, `num_samples`, `num_steps`, `train_step`,
-`adversarial_delta`); docs/claw.md explains each figure.
+`adversarial_delta`). On a dataset with an `action` column it also holds the action probe
+(`action_probe`, `pixel_anchor`, and `leakage_probe` when there is an `observation.state`; see
+`action_probe.py`), otherwise `action_probe_note` says why not; docs/claw.md explains each figure.
 """
 
 # No `from __future__ import annotations`: parser.wrap() reads the real annotation of the config argument.
@@ -30,6 +32,7 @@ from lerobot.configs.default import DatasetConfig
 from lerobot.configs.policies import PreTrainedConfig
 from tqdm import tqdm
 
+from lerobot_policy_claw.action_probe import action_probe, format_probe
 from lerobot_policy_claw.diagnostics import LATENT_METERS, SAMPLING_METERS, per_sample_psnrs, summarise
 
 
@@ -49,6 +52,9 @@ class DiagnoseConfig:
     batch_size: int = 8
     # Seed of the initial noise and random latents (same seed, same figures).
     seed: int = 0
+    # Action probe (datasets with an `action` column): at most this many (o_i, o_{i+stride}) pairs,
+    # evenly subsampled over the dataset.
+    max_probe_pairs: int = 4000
 
     def __post_init__(self) -> None:
         policy_path = parser.get_path_arg("policy")
@@ -58,6 +64,8 @@ class DiagnoseConfig:
             self.policy.pretrained_path = Path(policy_path) if Path(policy_path).exists() else policy_path
         if self.num_samples < 1 or self.batch_size < 1:
             raise ValueError("--num_samples and --batch_size must be >= 1")
+        if self.max_probe_pairs < 4:
+            raise ValueError(f"--max_probe_pairs={self.max_probe_pairs} must be >= 4 (train and test pairs of the action probe)")
         if self.num_steps is not None and self.num_steps < 1:
             raise ValueError("--num_steps must be >= 1 (or unset for the checkpoint's num_sampling_steps)")
 
@@ -151,8 +159,10 @@ def diagnose(cfg: DiagnoseConfig) -> dict[str, Any]:
         for name, value in per_sample_psnrs(policy.model, clip, num_steps, seed=cfg.seed + b).items():
             collected.setdefault(name, []).append(value.detach().cpu())
     meters = summarise({name: torch.cat(values) for name, values in collected.items()})
+    probe = action_probe(policy, preprocessor, dataset, cfg.max_probe_pairs, cfg.dataset.video_backend)
     return {
         **meters,
+        **probe,
         "checkpoint": str(cfg.policy.pretrained_path),
         "dataset": cfg.dataset.repo_id,
         "image_key": key,
@@ -173,6 +183,7 @@ def format_report(result: dict[str, Any]) -> str:
         lines.append(f"  {name:<24}{result[name]:>10.3f}{unit}")
     lines.append(f"  {'train_step':<24}{result['train_step']:>10d}")
     lines.append(f"  {'adversarial_delta':<24}{result['adversarial_delta']:>10.3f}")
+    lines += format_probe(result)
     return "\n".join(lines)
 
 

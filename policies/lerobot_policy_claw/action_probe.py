@@ -1,0 +1,232 @@
+"""The action probe of `claw-diagnose`: how much of the real action (and of the next state) the latents carry.
+
+For a dataset with an `action` column, every pair (o_i, o_{i+s}) inside an episode (s = the
+checkpoint's `frame_stride`; a pair never crosses an episode end) is encoded with the checkpoint's
+own pre-processor and `ClawPolicy.encode_latent_actions`. The probe target of a pair is the mean
+action over its window [i, i+s) (the action at frame t moves frame t to t+1). The first three
+quarters of the episodes fit, the last quarter scores (`lerobot_claw.episode_split`).
+
+Results (docs/claw.md, "Action probe"):
+- `action_probe`: held-out ridge R² of the target from z per action dimension, `mean_r2_xyz` over the
+  first three dimensions (dx, dy, dz), and the nearest-neighbour retrieval error of the paper's
+  closest-action lookup (test latents looked up among the train latents) beside its chance baseline.
+- `pixel_anchor`: the same ridge probe on PCA (latent_dim components, fitted on the train
+  episodes) of the raw frame difference o_{i+s} - o_i at the model resolution.
+- `leakage_probe` (if the dataset has `observation.state`): ridge R² of z against the *next
+  absolute* state s_{i+s} (what a leaking latent encodes), and the pixel anchor on the same target.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from torch import Tensor
+
+from lerobot_claw import (
+    chance_action_error,
+    episode_split,
+    nearest_neighbour_action_error,
+    pca_apply,
+    pca_fit,
+    pixel_difference_features,
+    ridge_probe,
+)
+
+ACTION = "action"
+STATE = "observation.state"
+PROBE_KEYS = ("action_probe", "pixel_anchor", "leakage_probe")
+ENCODE_BATCH = 64  # pairs per encoder call
+
+
+def feature_names(feature: dict, prefix: str) -> list[str]:
+    """Per-dimension names of a 1-D dataset feature (`names` list or `{"motors": [...]}`), else prefix_i."""
+    dim = int(np.prod(feature["shape"]))
+    names = feature.get("names")
+    if isinstance(names, dict) and len(names) == 1:
+        names = next(iter(names.values()))
+    if isinstance(names, list | tuple) and len(names) == dim and all(isinstance(n, str) for n in names):
+        return list(names)
+    return [f"{prefix}_{i}" for i in range(dim)]
+
+
+def pair_starts(episode_index: np.ndarray, frame_index: np.ndarray, stride: int, max_pairs: int) -> np.ndarray:
+    """Row positions i of every pair (i, i+stride) within one episode, evenly subsampled to `max_pairs`.
+
+    `episode_index` / `frame_index` are the per-row columns in row order (rows of an episode are
+    consecutive, frame_index 0..L-1, as LeRobot stores them).
+    """
+    rows = np.arange(len(episode_index))
+    ahead = rows + stride
+    valid = ahead < len(episode_index)
+    valid[valid] = (episode_index[ahead[valid]] == episode_index[rows[valid]]) & (
+        frame_index[ahead[valid]] == frame_index[rows[valid]] + stride
+    )
+    starts = rows[valid]
+    if len(starts) > max_pairs:
+        starts = starts[np.unique(np.linspace(0, len(starts) - 1, num=max_pairs).round().astype(int))]
+    return starts
+
+
+def pair_targets(actions: Tensor, starts: np.ndarray, stride: int) -> Tensor:
+    """Mean action over each pair's window [i, i+stride) `(N, A)`; rows i .. i+stride-1 lie in i's episode."""
+    return torch.stack([actions[torch.as_tensor(starts + k)] for k in range(stride)]).mean(dim=0)
+
+
+def _per_dim(values: Tensor, names: list[str]) -> dict[str, float | None]:
+    return {n: (None if math.isnan(v) else float(v)) for n, v in zip(names, values.tolist(), strict=True)}
+
+
+def _mean(values: Tensor) -> float | None:
+    finite = values[~torch.isnan(values)]
+    return float(finite.mean()) if finite.numel() else None
+
+
+class _FrameReader:
+    """Frames of chosen rows of one camera, decoded once per episode, as float `(N, 3, H, W)` in [0, 1]."""
+
+    def __init__(self, dataset: Any, key: str, video_backend: str | None):
+        self.dataset, self.key, self.backend = dataset, key, video_backend
+        self.meta = dataset.meta
+
+    def episode(self, episode: int, rows: np.ndarray, timestamps: np.ndarray, positions: np.ndarray) -> Tensor:
+        """Frames of dataset positions `positions` (rows of `episode`; `rows`/`timestamps` index them)."""
+        if self.key in self.meta.video_keys:
+            from lerobot.datasets.video_utils import decode_video_frames
+
+            info = self.meta.episodes[int(episode)]
+            path = Path(self.meta.root) / self.meta.get_video_file_path(int(episode), self.key)
+            offset = float(info[f"videos/{self.key}/from_timestamp"])
+            ts = [offset + float(t) for t in timestamps]
+            frames = decode_video_frames(path, ts, self.dataset.tolerance_s, self.backend)
+            return frames.reshape(len(ts), *frames.shape[-3:]).float()
+        # Image datasets: the item's clip starts at the row's own frame.
+        frames = [self.dataset[int(p)][self.key] for p in positions]
+        frames = torch.stack([f[0] if f.dim() == 4 else f for f in frames])
+        return frames.float() / 255.0 if not frames.is_floating_point() else frames
+
+
+@torch.no_grad()
+def encode_probe_pairs(
+    policy: Any, preprocessor: Any, dataset: Any, starts: np.ndarray, columns: dict[str, np.ndarray], stride: int,
+    video_backend: str | None,
+) -> tuple[Tensor, Tensor]:
+    """Latents `(N, latent_dim)` and raw frame differences `(N, 3·S·S)` at the model resolution."""
+    key = policy.image_key
+    reader = _FrameReader(dataset, key, video_backend)
+    latents, diffs = [], []
+    episodes = columns["episode_index"]
+    for episode in dict.fromkeys(episodes[starts].tolist()):  # episodes in row order
+        mine = starts[episodes[starts] == episode]
+        needed = np.unique(np.concatenate([mine, mine + stride]))
+        frames = reader.episode(episode, needed, columns["timestamp"][needed], needed)
+        where = {int(r): j for j, r in enumerate(needed)}
+        for b in range(0, len(mine), ENCODE_BATCH):
+            chunk = mine[b : b + ENCODE_BATCH]
+            pair = torch.stack(
+                [frames[[where[int(r)] for r in chunk]], frames[[where[int(r) + stride] for r in chunk]]], dim=1
+            )  # (B, 2, 3, H, W) in [0, 1]
+            pair = preprocessor({key: pair})[key]  # resized to the model resolution, on the device
+            latents.append(policy.encode_latent_actions(pair)[:, 0].float().cpu())
+            diffs.append(pixel_difference_features(pair[:, 0].cpu(), pair[:, 1].cpu()))
+    return torch.cat(latents), torch.cat(diffs)
+
+
+def action_probe(
+    policy: Any, preprocessor: Any, dataset: Any, max_pairs: int, video_backend: str | None = None
+) -> dict[str, Any]:
+    """`action_probe`, `pixel_anchor` and (with a state) `leakage_probe`, or `{"action_probe_note": why}`."""
+    features = dataset.meta.features
+    name = getattr(dataset, "repo_id", "the dataset")
+    if ACTION not in features:
+        return {"action_probe_note": f"no action probe: dataset {name} has no '{ACTION}' column "
+                                     "(record play with claw-sim-record --mode=play --record_actions=true)"}
+    stride = int(policy.config.frame_stride)
+    wanted = ["episode_index", "frame_index", "timestamp", ACTION] + ([STATE] if STATE in features else [])
+    columns = dataset.hf_dataset.select_columns(wanted).with_format("numpy")[:]
+    columns = {k: np.asarray(v) for k, v in columns.items()}
+    starts = pair_starts(columns["episode_index"], columns["frame_index"], stride, max_pairs)
+    pair_episodes = columns["episode_index"][starts]
+    if len(np.unique(pair_episodes)) < 2:
+        return {"action_probe_note": f"no action probe: it needs pairs {stride} frames apart in at least 2 episodes "
+                                     f"of {name} (found {len(np.unique(pair_episodes))}); select more episodes"}
+    logging.info("claw-diagnose: action probe on %d pairs (stride %d)", len(starts), stride)
+    z, diff = encode_probe_pairs(policy, preprocessor, dataset, starts, columns, stride, video_backend)
+    actions = torch.as_tensor(columns[ACTION], dtype=torch.float64).reshape(len(columns[ACTION]), -1)
+    target = pair_targets(actions, starts, stride)
+    train = episode_split(torch.as_tensor(pair_episodes))
+    test = ~train
+    names = feature_names(features[ACTION], ACTION)
+
+    r2 = ridge_probe(z[train], target[train], z[test], target[test])
+    nn_error = nearest_neighbour_action_error(z[test], z[train], target[test], target[train])
+    chance = chance_action_error(target[test], target[train])
+    k = int(policy.config.latent_dim)
+    mean, components = pca_fit(diff[train], k)
+    pixels = pca_apply(diff, mean, components)
+    r2_pixels = ridge_probe(pixels[train], target[train], pixels[test], target[test])
+
+    out: dict[str, Any] = {
+        "action_probe": {
+            "r2": _per_dim(r2, names),
+            "mean_r2_xyz": _mean(r2[:3]),
+            "nn_error": _per_dim(nn_error, names),
+            "nn_error_chance": _per_dim(chance, names),
+            "frame_stride": stride,
+            "n_train_pairs": int(train.sum()),
+            "n_test_pairs": int(test.sum()),
+            "n_train_episodes": len(np.unique(pair_episodes[train.numpy()])),
+            "n_test_episodes": len(np.unique(pair_episodes[test.numpy()])),
+        },
+        "pixel_anchor": {
+            "r2": _per_dim(r2_pixels, names),
+            "mean_r2_xyz": _mean(r2_pixels[:3]),
+            "pca_components": int(components.shape[0]),
+            "image_size": int(policy.config.image_size),
+        },
+    }
+    if STATE in columns:
+        states = torch.as_tensor(columns[STATE], dtype=torch.float64).reshape(len(columns[STATE]), -1)
+        next_state = states[torch.as_tensor(starts + stride)]
+        state_names = feature_names(features[STATE], "state")
+        leak = ridge_probe(z[train], next_state[train], z[test], next_state[test])
+        leak_pixels = ridge_probe(pixels[train], next_state[train], pixels[test], next_state[test])
+        out["leakage_probe"] = {
+            "r2": _per_dim(leak, state_names),
+            "mean_r2": _mean(leak),
+            "pixel_anchor_r2": _per_dim(leak_pixels, state_names),
+            "pixel_anchor_mean_r2": _mean(leak_pixels),
+        }
+    return out
+
+
+def format_probe(result: dict[str, Any]) -> list[str]:
+    """Human-readable lines of the probe keys (or the note)."""
+    if "action_probe" not in result:
+        return [f"  {result.get('action_probe_note', 'no action probe')}"] if "action_probe_note" in result else []
+
+    def row(label: str, values: dict[str, float | None], extra: str = "") -> str:
+        cells = "  ".join(f"{n}={'n/a' if v is None else f'{v:+.3f}'}" for n, v in values.items())
+        return f"  {label:<24}{cells}{extra}"
+
+    def fmt(v: float | None) -> str:
+        return "n/a" if v is None else f"{v:+.3f}"
+
+    ap, pa = result["action_probe"], result["pixel_anchor"]
+    lines = [
+        f"  action probe (stride {ap['frame_stride']}; {ap['n_train_pairs']} train / {ap['n_test_pairs']} test pairs, "
+        f"{ap['n_train_episodes']} / {ap['n_test_episodes']} episodes)",
+        row("action_probe R²", ap["r2"], f"  mean_r2_xyz={fmt(ap['mean_r2_xyz'])}"),
+        row("pixel_anchor R²", pa["r2"], f"  mean_r2_xyz={fmt(pa['mean_r2_xyz'])}  (PCA {pa['pca_components']})"),
+        row("NN lookup |error|", ap["nn_error"]),
+        row("chance |error|", ap["nn_error_chance"]),
+    ]
+    if "leakage_probe" in result:
+        lp = result["leakage_probe"]
+        lines.append(f"  {'leakage_probe R²':<24}mean={fmt(lp['mean_r2'])} (z → next state)  "
+                     f"pixel anchor mean={fmt(lp['pixel_anchor_mean_r2'])}")
+    return lines
