@@ -110,6 +110,28 @@ def test_claw_diagnose_action_probe_on_a_dataset_with_actions(tmp_path_factory, 
     assert (again["n_train_pairs"], again["n_test_pairs"]) == (69, 23)
 
 
+def test_bare_saved_policy_gets_fresh_processors(tmp_path, block_world_with_actions):
+    """A `save_pretrained` folder without processor files is measured with fresh claw processors."""
+    from lerobot.configs.types import FeatureType, PolicyFeature
+    from lerobot_policy_claw.configuration_claw import ClawConfig
+    from lerobot_policy_claw.modeling_claw import ClawPolicy
+    from tiny_policies import TINY_CLAW_KW
+
+    repo_id, root = block_world_with_actions
+    torch.manual_seed(0)
+    features = {"observation.images.front": PolicyFeature(FeatureType.VISUAL, (3, 64, 64))}
+    ClawPolicy(ClawConfig(**TINY_CLAW_KW, image_size=16, frame_stride=2, device="cpu", input_features=features)
+               ).save_pretrained(tmp_path / "bare")  # fmt: skip
+    cfg = DiagnoseConfig(
+        dataset=DatasetConfig(repo_id=repo_id, root=str(root), video_backend="pyav"),
+        policy=PreTrainedConfig.from_pretrained(tmp_path / "bare"), num_samples=2, num_steps=2,
+    )  # fmt: skip
+    cfg.policy.pretrained_path = tmp_path / "bare"
+    probe = diagnose(cfg)["action_probe"]
+    # Stride 2: 22 pairs per 24-frame episode.
+    assert probe["frame_stride"] == 2 and probe["n_train_pairs"] + probe["n_test_pairs"] == 4 * 22
+
+
 def test_probe_pairs_stay_inside_episodes_and_average_their_window():
     episodes = np.array([0, 0, 0, 0, 1, 1, 1, 2, 2])
     frames = np.array([0, 1, 2, 3, 0, 1, 2, 0, 1])

@@ -77,6 +77,7 @@ class DiagnoseConfig:
 def _load_policy(cfg: DiagnoseConfig) -> tuple[Any, Any]:
     """The ClawPolicy and its checkpoint pre-processor (fresh claw processors if it has none)."""
     from lerobot.policies.factory import make_pre_post_processors
+    from lerobot.processor.pipeline import ProcessorMigrationError
 
     from lerobot_policy_claw.modeling_claw import ClawPolicy
     from lerobot_policy_claw.processor_claw import make_claw_pre_post_processors
@@ -95,7 +96,8 @@ def _load_policy(cfg: DiagnoseConfig) -> tuple[Any, Any]:
             pretrained_path=path,
             preprocessor_overrides={"device_processor": {"device": policy.config.device}},
         )
-    except (FileNotFoundError, OSError) as err:  # a bare save_pretrained folder has no processor files
+    # A bare save_pretrained folder has no processor files (LeRobot 0.6.1 then suggests a migration).
+    except (FileNotFoundError, OSError, ProcessorMigrationError) as err:
         logging.info("claw-diagnose: no processors in %s (%s); using fresh claw processors", path, err)
         preprocessor, _ = make_claw_pre_post_processors(policy.config)
     return policy, preprocessor
