@@ -42,6 +42,9 @@ class Preset:
     device: str = "cpu"
     jobs: int = 1  # stages run at once (their inputs permitting)
     extra_record_args: tuple[str, ...] = field(default_factory=tuple)
+    # Held-out UR5e play recorded *with* its actions, for claw-diagnose's action probe only (never
+    # trained on); 0 = no probe stages, else at least 2 (the probe holds out the last quarter).
+    probe_play_episodes: int = 16
 
     def with_overrides(self, **kwargs) -> Preset:
         """A copy with the non-None keyword values replaced."""
@@ -86,6 +89,7 @@ PRESETS: dict[str, Preset] = {
         viz_sampling_steps=4,
         # Child start-up (imports) dominates these tiny stages; two at once use both cores.
         jobs=2,
+        probe_play_episodes=2,
     ),
     "cpu": Preset(
         name="cpu",
@@ -114,6 +118,7 @@ PRESETS: dict[str, Preset] = {
         viz_horizon=8,
         viz_sampling_steps=None,
         jobs=2,
+        probe_play_episodes=16,
     ),
     "gpu": Preset(
         name="gpu",
@@ -134,6 +139,7 @@ PRESETS: dict[str, Preset] = {
         viz_horizon=16,
         viz_sampling_steps=None,
         device="cuda",
+        probe_play_episodes=32,
     ),
 }
 
