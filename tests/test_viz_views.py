@@ -27,7 +27,19 @@ def claw_ckpt(block_world_dataset, tmp_path_factory):
     out = tmp_path_factory.mktemp("viz") / "claw"
     run_cli(["lerobot-train", *TINY_CLAW, f"--dataset.repo_id={repo_id}", f"--dataset.root={root}",
              f"--output_dir={out}", "--steps=2", "--batch_size=2", "--save_freq=2", "--log_freq=1", *COMMON])
-    return out / "checkpoints" / "last" / "pretrained_model"
+    ckpt = out / "checkpoints" / "last" / "pretrained_model"
+    # Two steps leave the world model's zero-initialised output layer at ~1e-5, so its ε̂ ≈ 0 and a
+    # rollout is the sampler's noise whatever the first frame: random output weights make the frames
+    # depend on o_0, so the views' tests can tell a rollout from the wrong frame.
+    from safetensors.torch import load_file, save_file
+
+    weights = load_file(ckpt / "model.safetensors")
+    head = weights["model.world_model.decoder_pred.weight"]
+    weights["model.world_model.decoder_pred.weight"] = 0.5 * torch.randn(
+        head.shape, generator=torch.Generator().manual_seed(0)
+    )
+    save_file(weights, str(ckpt / "model.safetensors"))
+    return ckpt
 
 
 @pytest.fixture(scope="module")
@@ -86,32 +98,75 @@ def test_episode_view_shows_the_frames_and_the_relabelled_latents(recording, lat
     assert rec["/episode/latent"].static["SeriesLines:names"][:2] == ["z0", "z1"]
 
 
-def test_imagination_psnr_scalars_equal_psnr_of_the_logged_frames(recording):
+def _claw(claw_ckpt):
+    import lerobot_policy_claw  # noqa: F401
+    from lerobot_policy_claw.modeling_claw import ClawPolicy
+
+    return ClawPolicy.from_pretrained(claw_ckpt).eval()
+
+
+def _episode_frames(ds, ep: int, stride: int = 1) -> torch.Tensor:
+    """Frames 0, stride, ..., HORIZON * stride of episode `ep`, (HORIZON + 1, 3, H, W) float in [0, 1]."""
+    start = ds.meta.episodes["dataset_from_index"][ep]
+    return torch.stack([ds[start + k * stride]["observation.images.front"] for k in range(HORIZON + 1)])
+
+
+def _u8(frames: torch.Tensor) -> np.ndarray:
+    """(N, 3, H, W) float in [0, 1] → (N, H, W, 3) uint8."""
+    return (frames.clamp(0, 1) * 255).round().to(torch.uint8).permute(0, 2, 3, 1).numpy()
+
+
+def _expected_rollout(policy, first: torch.Tensor, z: torch.Tensor) -> np.ndarray:
+    """`rollout(first, z)` as claw-viz runs it (--num_sampling_steps=2, --seed=0), as 8-bit HWC frames."""
+    from claw_pipeline.views.common import resize_frames
+
+    first = resize_frames(first[None], policy.config.image_size)  # the model's resolution
+    with torch.no_grad():
+        out = policy.rollout(first, z[None], num_steps=2, generator=torch.Generator().manual_seed(0))[0]
+    return _u8(out)
+
+
+def test_imagination_rolls_out_the_inferred_latents_from_the_first_frame(recording, latent_dataset, claw_ckpt):
     _, rec = recording
     gt, rollout = images(rec["/imagination/ground_truth"]), images(rec["/imagination/rollout"])
     assert len(gt) == len(rollout) == HORIZON + 1
     np.testing.assert_array_equal(gt[0], rollout[0])  # the rollout starts from the real first frame
+    policy = _claw(claw_ckpt)
+    frames = _episode_frames(_dataset(*latent_dataset), 0, int(policy.config.frame_stride or 1))
+    from claw_pipeline.views.common import resize_frames
+
+    np.testing.assert_array_equal(np.stack(gt), _u8(resize_frames(frames, policy.config.image_size)))
+    with torch.no_grad():
+        z = policy.encode_latent_actions(frames[None])[0]
+    # Frames 1..H are rollout(o_0, z) with the latents inferred from the ground truth, bit for bit.
+    expected = _expected_rollout(policy, frames[0], z)
+    np.testing.assert_array_equal(np.stack(rollout[1:]), expected)
+    # ... which a rollout from another frame does not give (the comparison can tell them apart).
+    assert not np.array_equal(_expected_rollout(policy, frames[1], z), expected)
     mse = [np.mean((p.astype(np.float64) - g.astype(np.float64)) ** 2) for p, g in zip(rollout[1:], gt[1:], strict=True)]
-    expected = [10 * np.log10(255.0**2 / m) for m in mse]
-    np.testing.assert_allclose(scalars(rec["/imagination/psnr"]).ravel(), expected, rtol=1e-9)
+    expected_psnr = [10 * np.log10(255.0**2 / m) for m in mse]
+    np.testing.assert_allclose(scalars(rec["/imagination/psnr"]).ravel(), expected_psnr, rtol=1e-9)
 
 
 def test_transfer_applies_the_source_latents_to_the_target_first_frame(recording, latent_dataset, claw_ckpt):
-    import lerobot_policy_claw  # noqa: F401
-    from lerobot_policy_claw.modeling_claw import ClawPolicy
-
     _, rec = recording
     source, target, moved = (images(rec[f"/transfer/{k}"]) for k in ("source", "target", "transferred"))
     assert len(source) == len(moved) == HORIZON + 1
     np.testing.assert_array_equal(moved[0], target[0])
     assert not np.array_equal(source[0], target[0])  # two different episodes
-    ds = _dataset(*latent_dataset)
-    start = ds.meta.episodes["dataset_from_index"][0]
-    frames = torch.stack([ds[start + k]["observation.images.front"] for k in range(HORIZON + 1)])
-    policy = ClawPolicy.from_pretrained(claw_ckpt).eval()
+    ds, policy = _dataset(*latent_dataset), _claw(claw_ckpt)
+    stride = int(policy.config.frame_stride or 1)
+    src, tgt = _episode_frames(ds, 0, stride), _episode_frames(ds, 2, stride)
+    from claw_pipeline.views.common import resize_frames
+
+    np.testing.assert_array_equal(np.stack(target), _u8(resize_frames(tgt, policy.config.image_size)))
     with torch.no_grad():
-        z = policy.encode_latent_actions(frames[None])[0].numpy()
-    np.testing.assert_allclose(scalars(rec["/transfer/latent"]), z, atol=1e-5)
+        z = policy.encode_latent_actions(src[None])[0]
+    np.testing.assert_allclose(scalars(rec["/transfer/latent"]), z.numpy(), atol=1e-5)
+    # Frames 1..H are rollout(target[0], z_source), bit for bit; not the rollout from the source frame.
+    expected = _expected_rollout(policy, tgt[0], z)
+    np.testing.assert_array_equal(np.stack(moved[1:]), expected)
+    assert not np.array_equal(_expected_rollout(policy, src[0], z), expected)
 
 
 def test_retrieval_neighbours_are_the_l2_nearest_latents(recording, latent_dataset):
