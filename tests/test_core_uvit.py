@@ -165,18 +165,56 @@ def test_dense_path_also_keeps_the_mask_property(kernel):
     assert torch.equal(model(x2, t, z2, cond)[:, :2], base[:, :2])
 
 
-def test_attention_kernels_agree_and_auto_picks_per_mode():
+def test_attention_kernels_agree_and_auto_picks_per_mode(monkeypatch):
+    import lerobot_claw.transformer as transformer
+    import lerobot_claw.uvit as uvit
+    from lerobot_claw.transformer import resolve_kernel
+
     model = tiny_uvit()
     x, t, z, cond = inputs()
     set_attention_kernel("sdpa")
     ref = model(x, t, z, cond)
     set_attention_kernel("matmul")
     try:
-        torch.testing.assert_close(model(x, t, z, cond), ref, atol=1e-5, rtol=1e-5)
+        matmul = model(x, t, z, cond)
+        torch.testing.assert_close(matmul, ref, atol=1e-5, rtol=1e-5)
     finally:
         set_attention_kernel("auto")
     with pytest.raises(ValueError, match="attention kernel"):
         set_attention_kernel("flash")
+
+    # "auto", run: which kernel each attention call takes, counted at the two kernels themselves.
+    calls = {"sdpa": 0, "matmul": 0}
+    sdpa, softmax = torch.nn.functional.scaled_dot_product_attention, transformer.masked_softmax_
+
+    def counted_sdpa(*args, **kwargs):
+        calls["sdpa"] += 1
+        return sdpa(*args, **kwargs)
+
+    def counted_softmax(*args, **kwargs):  # the matmul path's softmax (dense and block-sparse)
+        calls["matmul"] += 1
+        return softmax(*args, **kwargs)
+
+    monkeypatch.setattr(torch.nn.functional, "scaled_dot_product_attention", counted_sdpa)
+    monkeypatch.setattr(transformer, "masked_softmax_", counted_softmax)
+    monkeypatch.setattr(uvit, "masked_softmax_", counted_softmax, raising=False)
+    # Sampling / evaluation on CPU (no backward to follow): the fused SDPA kernel only, same output.
+    with torch.no_grad():
+        out = model(x, t, z, cond)
+    assert calls["sdpa"] > 0 and calls["matmul"] == 0, calls
+    assert torch.equal(out, ref)
+    # A training forward on CPU (grads enabled, parameters require them): bmm + softmax only.
+    calls.update(sdpa=0, matmul=0)
+    out = model(x, t, z, cond)
+    assert calls["matmul"] > 0 and calls["sdpa"] == 0, calls
+    assert torch.equal(out, matmul)
+    out.square().mean().backward()
+    assert all(p.grad is not None for p in model.parameters())
+    # On an accelerator SDPA is picked for training too (device type only; meta tensors need no GPU).
+    on = {d: torch.zeros(1, 1, 2, 4, device=d, requires_grad=True) for d in ("cpu", "meta")}
+    assert resolve_kernel(*[on["cpu"]] * 3) == "matmul" and resolve_kernel(*[on["meta"]] * 3) == "sdpa"
+    with torch.no_grad():
+        assert resolve_kernel(*[on["cpu"]] * 3) == "sdpa"
 
 
 def test_default_output_layer_starts_at_zero():
