@@ -42,20 +42,30 @@ def test_cem_reaches_a_reachable_goal():
 
 
 def test_mpc_loop_executes_and_stops_on_success():
-    d = 3
+    # The goal is ~5 unit steps away; a plan of 3 steps ends on it once it is within reach, and its
+    # first 2 steps then end within one step (0.5, an MSE of at most 0.25 / 3) of it.
+    d, execute, horizon, budget, threshold = 3, 2, 3, 6, 0.1
     obs = torch.zeros(d, 1, 1)
-    goal = torch.tensor([1.0, -0.5, 0.5]).view(d, 1, 1)
+    goal = torch.tensor([2.0, -1.0, 1.0]).view(d, 1, 1)
+    sent = []  # what the loop gave the "real system", call by call
 
     def env_step(o, latents):
+        sent.append(latents.clone())
         return point_rollout(o[None], latents[None])[0, -1]
 
     executed, final = run_mpc(
-        point_rollout, env_step, obs, goal, execute=3, max_iterations=6, success_threshold=1e-2,
-        horizon=3, latent_dim=d, iterations=6, generator=torch.Generator().manual_seed(1),
+        point_rollout, env_step, obs, goal, execute=execute, max_iterations=budget, success_threshold=threshold,
+        horizon=horizon, latent_dim=d, iterations=6, generator=torch.Generator().manual_seed(1),
     )  # fmt: skip
-    # Unit-norm latents cannot stand still, so a whole plan is executed before checking success.
-    assert len(executed) % 3 == 0 and 3 <= len(executed) < 18, "should stop before the budget"
-    assert float((final - goal).pow(2).mean()) < 1e-2
+    # Each replan executes the first `execute` of its `horizon` planned latents (not the whole
+    # plan), and the returned list is exactly what was executed, in order.
+    assert [len(step) for step in sent] == [execute] * len(sent)
+    assert len(executed) == execute * len(sent) and torch.equal(torch.stack(executed), torch.cat(sent))
+    torch.testing.assert_close(final.flatten(), 0.5 * torch.stack(executed).sum(0))
+    # It stops at the first replan after which the goal is within the threshold, before the budget.
+    reached = 0.5 * torch.cumsum(torch.cat(sent), dim=0)[execute - 1 :: execute]  # position after each call
+    errors = (reached - goal.flatten()).pow(2).mean(dim=1)
+    assert 1 < len(sent) < budget and bool((errors[:-1] >= threshold).all()) and errors[-1] < threshold, errors
 
 
 def test_nearest_neighbour_actions():
