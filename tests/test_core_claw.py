@@ -170,8 +170,51 @@ def test_rollout_chains_chunks_on_generated_frames():
     assert not torch.allclose(model.predict(first, z[:, 4:8], 3, g), c2)
 
 
-def test_grad_reverse_sits_on_z_only():
-    # Sanity of the building block the adversarial pass relies on, at the tensor the LAM outputs.
-    z = F.normalize(torch.randn(2, 3, 8), dim=-1).requires_grad_()
-    grad_reverse(z, 0.25).sum().backward()
-    torch.testing.assert_close(z.grad, torch.full_like(z, -0.25))
+def test_grad_reverse_sits_between_the_lam_and_the_z_only_pass(monkeypatch):
+    # Where the reversal sits in the whole loss: every LAM parameter gets g_cond - δ·g_zonly, every
+    # world-model parameter g_cond + g_zonly (its z-only descent is not reversed), and z itself
+    # receives the conditioned pass's gradient plus -δ times the z-only pass's.
+    model = tiny_claw()
+    frames = torch.rand(2, 3, 3, 8, 8) * 2 - 1
+    delta = 0.4
+    encoded = []
+    encode = model.encode
+
+    def keep_z(x):  # the LAM's output tensor, as the loss uses it
+        z = encode(x)
+        z.retain_grad()
+        encoded.append(z)
+        return z
+
+    monkeypatch.setattr(model, "encode", keep_z)
+    model.training_loss(frames, delta, generator=torch.Generator().manual_seed(5))["loss"].backward()
+    lam, wm = list(model.lam.parameters()), list(model.world_model.parameters())
+    got_lam, got_wm = [p.grad.clone() for p in lam], [p.grad.clone() for p in wm]
+    got_z = encoded[0].grad.clone()
+    monkeypatch.undo()
+    model.zero_grad()
+
+    # By hand, with the same t and noise and no reversal: the two passes' gradients separately.
+    g = torch.Generator().manual_seed(5)
+    t = model.sde.sample_time(2, generator=g)
+    noise = torch.randn(frames[:, 1:].shape, generator=g)
+    x_t = model.sde.add_noise(frames[:, 1:], t, noise)
+    z = model.encode(frames)
+    loss_cond = F.mse_loss(model.world_model(x_t, t, z, frames[:, 0]), noise)
+    loss_zonly = F.mse_loss(model.world_model(x_t, t, z, None), noise)
+    cond = torch.autograd.grad(loss_cond, [z, *lam, *wm], retain_graph=True, allow_unused=True)
+    zonly = torch.autograd.grad(loss_zonly, [z, *lam, *wm], allow_unused=True)
+
+    def split(grads):
+        grads = [torch.zeros(()) if gr is None else gr for gr in grads]
+        return grads[0], grads[1 : 1 + len(lam)], grads[1 + len(lam) :]
+
+    (cz, clam, cwm), (zz, zlam, zwm) = split(cond), split(zonly)
+    torch.testing.assert_close(got_z, cz - delta * zz)
+    for got, c, zo in zip(got_lam, clam, zlam, strict=True):
+        torch.testing.assert_close(got, c - delta * zo)
+    for got, c, zo in zip(got_wm, cwm, zwm, strict=True):
+        torch.testing.assert_close(got, c + zo)
+    # Not vacuous: the z-only pass does reach the LAM, and reversing it changes the LAM's gradient.
+    assert zz.abs().sum() > 0 and sum(float(zo.abs().sum()) for zo in zlam) > 0
+    assert not torch.allclose(got_lam[0], clam[0] + zlam[0])
