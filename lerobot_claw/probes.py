@@ -45,8 +45,10 @@ def r2_score(pred: Tensor, target: Tensor) -> Tensor:
 def ridge_probe(x_train: Tensor, y_train: Tensor, x_test: Tensor, y_test: Tensor, ridge: float = 1e-3) -> Tensor:
     """Held-out R² `(D_out,)` of a ridge regression from features to targets, per target dimension.
 
-    Features are standardised with the train set's mean and std (a constant feature is only centred),
-    a bias column is added (not penalised), and W = (XᵀX + ridge·N·I)⁻¹ XᵀY is solved in float64,
+    Features are standardised with the train set's mean and std; a feature whose train std is below
+    1e-6 of the largest (constant up to rounding, e.g. a PCA coordinate beyond the train set's rank)
+    carries no train information and is dropped, so it cannot blow up test predictions. A bias column
+    is added (not penalised), and W = (XᵀX + ridge·N·I)⁻¹ XᵀY is solved in float64,
     i.e. `ridge` weighs the squared weights against the *mean* squared error. R² is scored on the test
     set against the test set's own mean: 0 = no better than that constant, 1 = perfect; NaN for a
     target dimension that is constant over the test set. Returns float32.
@@ -64,11 +66,12 @@ def ridge_probe(x_train: Tensor, y_train: Tensor, x_test: Tensor, y_test: Tensor
         raise ValueError(f"ridge_probe needs >= 2 train rows and >= 1 test row, got {x_train.shape[0]} and {x_test.shape[0]}")
     mean = x_train.mean(dim=0)
     std = x_train.std(dim=0)
-    std = torch.where(std > 1e-12, std, torch.ones_like(std))
+    keep = std > 1e-6 * std.max().clamp_min(1e-300)
+    scale = torch.where(keep, 1.0 / std.clamp_min(1e-300), torch.zeros_like(std))
     n = x_train.shape[0]
 
     def design(x: Tensor) -> Tensor:
-        return torch.cat([(x - mean) / std, torch.ones(x.shape[0], 1, dtype=x.dtype)], dim=1)
+        return torch.cat([(x - mean) * scale, torch.ones(x.shape[0], 1, dtype=x.dtype)], dim=1)
 
     a = design(x_train)
     penalty = torch.full((a.shape[1],), ridge * n, dtype=a.dtype)
@@ -80,13 +83,14 @@ def ridge_probe(x_train: Tensor, y_train: Tensor, x_test: Tensor, y_test: Tensor
 def pca_fit(x: Tensor, k: int) -> tuple[Tensor, Tensor]:
     """Mean `(D,)` and the top-`k` principal directions `(k, D)` (orthonormal rows) of `x` `(N, D)`.
 
-    `k` is capped at min(N, D). Exact (eigendecomposition of the D×D covariance in float64) up to
+    `k` is capped at min(N - 1, D), the rank of the centred data (at least 1). Exact
+    (eigendecomposition of the D×D covariance in float64) up to
     D = 4096; wider inputs use torch's randomised low-rank SVD with a fixed seed. Returns float32.
     """
     x = _as_matrix(x, "x")
     if k < 1:
         raise ValueError(f"pca_fit needs k >= 1, got {k}")
-    k = min(k, *x.shape)
+    k = max(1, min(k, x.shape[0] - 1, x.shape[1]))
     mean = x.mean(dim=0)
     centred = x - mean
     if x.shape[1] <= 4096:

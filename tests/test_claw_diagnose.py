@@ -91,8 +91,8 @@ def test_claw_diagnose_action_probe_on_a_dataset_with_actions(tmp_path_factory, 
     for values in (leak["r2"], leak["pixel_anchor_r2"]):
         _finite_per_dim(values, ["x", "y"])
     assert probe["mean_r2_xyz"] == pytest.approx(np.mean(list(probe["r2"].values())))  # < 3 dims: all of them
-    # latent_dim components, capped by the train pairs the PCA is fitted on.
-    assert anchor["pca_components"] == min(32, probe["n_train_pairs"]) and anchor["image_size"] == 16
+    # latent_dim components, capped at the rank of the train pairs the PCA is fitted on.
+    assert anchor["pca_components"] == min(32, probe["n_train_pairs"] - 1) and anchor["image_size"] == 16
     assert probe["frame_stride"] == 1
     assert probe["n_train_pairs"] + probe["n_test_pairs"] == 40  # 92 pairs subsampled evenly
     assert (probe["n_train_episodes"], probe["n_test_episodes"]) == (3, 1)

@@ -58,6 +58,17 @@ def test_r2_is_nan_for_a_constant_test_target_and_exact_for_a_perfect_fit():
     assert float(r2_score(torch.full((3, 1), 3.0), target[:, 1:])[0]) == pytest.approx(0.0)
 
 
+def test_a_feature_constant_on_the_train_set_cannot_blow_up_the_test_prediction():
+    """E.g. a PCA coordinate beyond the train set's rank: ~1e-9 on train, O(1) on test."""
+    g = _gen(7)
+    y = torch.randn(300, 2, generator=g)
+    x = torch.cat([y @ torch.randn(2, 6, generator=g), torch.zeros(300, 1)], dim=1)
+    x[:200, -1] = 1e-9 * torch.randn(200, generator=g)
+    x[200:, -1] = torch.randn(100, generator=g)
+    r2 = ridge_probe(x[:200], y[:200], x[200:], y[200:])
+    assert (r2 > 0.99).all(), r2
+
+
 def test_ridge_probe_rejects_mismatched_rows():
     with pytest.raises(ValueError, match="disagree in rows"):
         ridge_probe(torch.zeros(5, 2), torch.zeros(4, 1), torch.zeros(3, 2), torch.zeros(3, 1))
@@ -84,8 +95,8 @@ def test_pca_caps_k_and_handles_wide_inputs():
     g = _gen(4)
     x = torch.randn(20, 5000, generator=g)  # wider than the exact path: randomised SVD
     mean, components = pca_fit(x, 50)
-    assert components.shape == (20, 5000)  # k capped at min(N, D)
-    assert pca_apply(x, mean, components).shape == (20, 20)
+    assert components.shape == (19, 5000)  # k capped at the centred rank min(N - 1, D)
+    assert pca_apply(x, mean, components).shape == (20, 19)
     basis, _ = torch.linalg.qr(torch.randn(5000, 2, generator=g))
     wide = torch.randn(60, 2, generator=g) * torch.tensor([4.0, 2.0]) @ basis.T
     _, comps = pca_fit(wide, 2)
