@@ -42,8 +42,15 @@ def test_quick_demo_writes_a_full_report(quick_run):
     assert "| Push | Cover | Push-Cover |" in table and table.count(f"n={trials})") == 6
     for key in ("delta_psnr", "leakage_psnr", "latent_effective_rank"):
         assert key in report["diagnostics"], f"claw-diagnose figure {key} missing: {report['diagnostics']}"
+    # The action probe on held-out play recorded with its actions, beside the meters.
+    probe, anchor = report["action_probe"], report["pixel_anchor"]
+    assert list(probe["r2"]) == list(anchor["r2"]) == ["dx", "dy", "dz", "gripper"]
+    for value in (probe["mean_r2_xyz"], anchor["mean_r2_xyz"], report["leakage_probe"]["mean_r2"]):
+        assert value is not None and math.isfinite(value)
+    assert probe["n_test_episodes"] == 1 and probe["n_train_episodes"] == get_preset("quick").probe_play_episodes - 1
+    assert "### Action probe" in md and "pixel_anchor R²" in md and "leakage_probe" in md
     assert all(st["status"] == "ran" and st["wall_s"] > 0 for st in report["stages"])
-    assert len(report["stages"]) == 23
+    assert len(report["stages"]) == 25
     for path in report["paths"].values():
         assert (out / path).exists() or __import__("pathlib").Path(path).exists(), path
     assert "# claw-demo report" in proc.stdout  # printed at the end too
@@ -59,7 +66,7 @@ def test_quick_demo_resumes(quick_run):
     again = run_cli(["claw-demo", "--quick=true", f"--output_dir={out}"], timeout=300)
     report = json.loads((out / "report.json").read_text())
     assert all(st["status"] == "skipped" for st in report["stages"])
-    assert len(re.findall(r"\] .* \.\.\. skipped", again.stdout)) == 23
+    assert len(re.findall(r"\] .* \.\.\. skipped", again.stdout)) == 25
     assert report["table3"] == first["table3"]
     # An interrupted stage: no marker, a half-written output. Only it is redone.
     (out / ".stages" / "eval_claw_act_cover_duck.json").unlink()

@@ -152,3 +152,57 @@ def test_parallel_failure_lets_running_stages_finish(tmp_path):
     with pytest.raises(StageFailed):
         StageRunner(tmp_path, jobs=2).run_all(stages)
     assert (tmp_path / ".stages" / "ok.json").exists() and not later.exists()
+
+
+def test_report_shows_the_action_probe_beside_the_meters(tmp_path):
+    infos = {row: {t: _eval_info(tmp_path / f"{row}_{t}", [0.0, 1.0]) for t in TASKS} for row in ("scratch", "claw_act")}
+    diag = tmp_path / "diag.json"
+    diag.write_text(json.dumps({"delta_psnr": 0.25, "latent_effective_rank": 3.5, "leakage_psnr": 0.01}))
+    dims = ("dx", "dy", "dz", "gripper")
+    probe = tmp_path / "probe.json"
+    probe.write_text(json.dumps({
+        "dataset": "local/probe",
+        "action_probe": {"r2": dict(zip(dims, (0.5, 0.6, 0.7, None))), "mean_r2_xyz": 0.6,
+                         "nn_error": dict.fromkeys(dims, 0.2), "nn_error_chance": dict.fromkeys(dims, 0.4),
+                         "frame_stride": 1, "n_train_pairs": 30, "n_test_pairs": 10, "n_train_episodes": 3,
+                         "n_test_episodes": 1},
+        "pixel_anchor": {"r2": dict(zip(dims, (0.2, 0.3, 0.1, 0.0))), "mean_r2_xyz": 0.2, "pca_components": 32,
+                         "image_size": 16},
+        "leakage_probe": {"r2": {"x": 0.1}, "mean_r2": 0.1, "pixel_anchor_r2": {"x": 0.05}, "pixel_anchor_mean_r2": 0.05},
+    }))  # fmt: skip
+    kwargs = dict(preset="quick", tasks=list(TASKS), eval_infos=infos, diagnostics_path=diag, stages=[], paths={},
+                  total_wall_s=1.0)  # fmt: skip
+    report = build_report(**kwargs, probe_path=probe)
+    assert report["action_probe"]["mean_r2_xyz"] == 0.6 and report["pixel_anchor"]["mean_r2_xyz"] == 0.2
+    assert report["leakage_probe"]["mean_r2"] == 0.1 and report["probe_dataset"] == "local/probe"
+    json.dumps(report)  # null R² of a constant dimension stays JSON
+    md = render_markdown(report)
+    section = md.split("### Action probe")[1].split("## Wall time")[0]
+    assert "| action_probe R² (ridge, latent z) | +0.500 | +0.600 | +0.700 | – | +0.600 |" in section
+    assert "| pixel_anchor R² (PCA-32 of o_(i+s) − o_i) | +0.200 | +0.300 | +0.100 | +0.000 | +0.200 |" in section
+    assert "leakage_probe" in section and "delta_psnr 0.25" in section and "latent_effective_rank 3.5" in section
+    # Without a probe JSON the report has no probe keys and no section.
+    bare = build_report(**kwargs)
+    assert "action_probe" not in bare and "### Action probe" not in render_markdown(bare)
+
+
+def test_probe_stages_record_held_out_play_with_actions(tmp_path):
+    stages = {s.name: s for s in Pipeline(DemoConfig(output_dir=tmp_path, quick=True)).stages()}
+    rec = stages["record_probe_play"].command
+    assert "--record_actions=true" in rec and "--embodiment=ur5e" in rec
+    assert f"--episodes={get_preset('quick').probe_play_episodes}" in rec
+    probe_seed = int(next(a for a in rec if a.startswith("--seed=")).split("=")[1])
+    play_seeds = [int(next(a for a in stages[f"record_play_{e}"].command if a.startswith("--seed=")).split("=")[1])
+                  for e in ("ur5e", "hand")]
+    # Far from the training play (and the demos from 0, lerobot-eval from 1000) at every preset's size.
+    max_play = max(p.play_episodes for p in (get_preset(n) for n in ("quick", "cpu", "gpu")))
+    assert all(abs(probe_seed - s) > 10 * max_play for s in play_seeds) and probe_seed > 10_000
+    diag = stages["diagnose_probe"]
+    assert set(diag.deps) == {"train_claw", "record_probe_play"}
+    assert any(str(stages["record_probe_play"].output) in a for a in diag.command)
+    # The probe play is never merged into the training play.
+    assert not any(str(stages["record_probe_play"].output) in a for a in stages["merge_play"].command)
+    assert "record_probe_play" not in {s.name for s in Pipeline(DemoConfig(output_dir=tmp_path, quick=True,
+                                                                           probe_play_episodes=0)).stages()}
+    with pytest.raises(ValueError, match="at least 2"):
+        Pipeline(DemoConfig(output_dir=tmp_path, quick=True, probe_play_episodes=1))

@@ -1,7 +1,7 @@
 """`claw-demo`: the paper's story end to end, on a simulated UR5, through the project's public commands.
 
 play video (robot arm + a second "hand" embodiment, no actions) → merge → train `claw` →
-`claw-diagnose` → `claw-relabel` (latent actions) → pretrain `claw_act` on the latents → 20 teleop
+`claw-diagnose` (and its action probe on held-out UR5e play recorded with its actions) → `claw-relabel` (latent actions) → pretrain `claw_act` on the latents → 20 teleop
 demos per task → fine-tune `claw_act` and train the scratch baseline per task → `lerobot-eval` both
 on Push / Cover / Push-Cover → `claw-viz` recording → report (Table 3 layout, diagnostics, timings).
 
@@ -35,6 +35,7 @@ from claw_pipeline.report import build_report, read_progress_scores, render_mark
 from claw_pipeline.stages import Stage, StageFailed, StageRunner, cli, expand_bare_flags
 
 CKPT = Path("checkpoints/last/pretrained_model")
+PROBE_PLAY_SEED = 900_000
 IMAGENET_WEIGHTS = "ResNet18_Weights.IMAGENET1K_V1"
 
 
@@ -55,6 +56,7 @@ class DemoConfig:
     imagenet_backbone: bool | None = None
     # Overrides of the preset's sizes (null = the preset's value).
     play_episodes: int | None = None
+    probe_play_episodes: int | None = None  # held-out play with actions for the action probe (0 = none)
     demo_episodes: int | None = None
     eval_episodes: int | None = None
     claw_steps: int | None = None
@@ -77,13 +79,18 @@ class DemoConfig:
     def resolved_preset(self) -> Preset:
         preset = get_preset("quick" if self.quick else self.preset)
         preset = preset.with_overrides(
-            play_episodes=self.play_episodes, demo_episodes=self.demo_episodes, eval_episodes=self.eval_episodes,
+            play_episodes=self.play_episodes, probe_play_episodes=self.probe_play_episodes, demo_episodes=self.demo_episodes, eval_episodes=self.eval_episodes,
             claw_steps=self.claw_steps, pretrain_steps=self.pretrain_steps, finetune_steps=self.finetune_steps,
             scratch_steps=self.scratch_steps, device=self.device,
         )
         bad = [t for t in self.tasks if t not in TASKS]
         if bad or not self.tasks:
             raise ValueError(f"--tasks={self.tasks} must be a non-empty subset of {list(TASKS)}")
+        if preset.probe_play_episodes == 1 or preset.probe_play_episodes < 0:
+            raise ValueError(
+                f"--probe_play_episodes={preset.probe_play_episodes}: the action probe holds out whole episodes, "
+                "so it needs at least 2 (or 0 for no probe)"
+            )
         return preset
 
 
@@ -98,6 +105,8 @@ class Pipeline:
         d = self.root / "datasets"
         self.play = {emb: (f"local/claw_demo_play_{emb}", d / f"play_{emb}") for emb in ("ur5e", "hand")}
         self.merged = ("local/claw_demo_play", d / "play")
+        # Evaluation only: never merged into the training play.
+        self.probe_play = ("local/claw_demo_probe_play_ur5e", d / "probe_play_ur5e")
         self.latent = ("local/claw_demo_play_latent", d / "play_latent")
         self.demos = {t: (f"local/claw_demo_{t}", d / f"demos_{t}") for t in cfg.tasks}
         t = self.root / "train"
@@ -105,6 +114,7 @@ class Pipeline:
         self.finetune_runs = {task: t / f"claw_act_{task}" for task in cfg.tasks}
         self.scratch_runs = {task: t / f"scratch_{task}" for task in cfg.tasks}
         self.diagnostics = self.root / "diagnostics" / "claw_diagnose.json"
+        self.probe_diagnostics = self.root / "diagnostics" / "claw_diagnose_probe_play.json"
         self.evals = {row: {task: self.root / "eval" / f"{row}_{task}" for task in cfg.tasks}
                       for row in ("scratch", "claw_act")}
         self.rrd = self.root / "viz" / "claw_demo.rrd"
@@ -146,6 +156,16 @@ class Pipeline:
                             f"--seed={100_000 * (offset + 1)}", f"--repo_id={repo}", f"--root={root}",
                             *p.extra_record_args],
                            check=_dataset_check(root)))
+        if p.probe_play_episodes:
+            # Seeds from 900,000: far from the training play (100,000 / 200,000 + episodes), the demos
+            # (from 0) and lerobot-eval (from 1000), so the probe scores layouts nothing was trained on.
+            repo, root = self.probe_play
+            s.append(Stage("record_probe_play", f"record {p.probe_play_episodes} held-out play episodes with actions (ur5e)",
+                           root, [cli("claw-sim-record"), "--mode=play", "--embodiment=ur5e", "--record_actions=true",
+                                  f"--episodes={p.probe_play_episodes}", f"--play_steps={p.play_steps}",
+                                  f"--seed={PROBE_PLAY_SEED}", f"--repo_id={repo}", f"--root={root}",
+                                  *p.extra_record_args],
+                           check=_dataset_check(root)))
         repos = ",".join(r for r, _ in self.play.values())
         roots = ",".join(str(r) for _, r in self.play.values())
         s.append(Stage("merge_play", "merge robot + hand play", self.merged[1],
@@ -163,6 +183,13 @@ class Pipeline:
                        [cli("claw-diagnose"), f"--policy.path={claw_ckpt}", f"--dataset.repo_id={self.merged[0]}",
                         f"--dataset.root={self.merged[1]}", f"--output={self.diagnostics}"],
                        check=_json_check(self.diagnostics), deps=("train_claw",)))
+        if p.probe_play_episodes:
+            s.append(Stage("diagnose_probe", "claw-diagnose action probe on held-out play with actions",
+                           self.probe_diagnostics,
+                           [cli("claw-diagnose"), f"--policy.path={claw_ckpt}", f"--dataset.repo_id={self.probe_play[0]}",
+                            f"--dataset.root={self.probe_play[1]}", "--dataset.video_backend=pyav",
+                            f"--output={self.probe_diagnostics}"],
+                           check=_probe_check(self.probe_diagnostics), deps=("train_claw", "record_probe_play")))
         s.append(Stage("relabel", "claw-relabel play → latent actions", self.latent[1],
                        [cli("claw-relabel"), f"--dataset.repo_id={self.merged[0]}", f"--dataset.root={self.merged[1]}",
                         f"--policy.path={claw_ckpt}", f"--output_repo_id={self.latent[0]}",
@@ -218,10 +245,14 @@ class Pipeline:
         for emb, (_, root) in self.play.items():
             out[f"play dataset ({emb})"] = root
         out["merged play dataset"] = self.merged[1]
+        if self.p.probe_play_episodes:
+            out["probe play dataset (with actions)"] = self.probe_play[1]
         out["relabelled play dataset"] = self.latent[1]
         for task, (_, root) in self.demos.items():
             out[f"demos ({task})"] = root
         out["diagnostics"] = self.diagnostics
+        if self.p.probe_play_episodes:
+            out["action probe diagnostics"] = self.probe_diagnostics
         if self.cfg.viz:
             out["rerun recording"] = self.rrd
         out["logs"] = self.root / "logs"
@@ -264,6 +295,14 @@ def _json_check(path: Path):
     return check
 
 
+def _probe_check(path: Path):
+    def check() -> None:
+        result = json.loads(Path(path).read_text())
+        if "action_probe" not in result:
+            raise ValueError(f"{path} has no action_probe: {result.get('action_probe_note', 'no note either')}")
+    return check
+
+
 def _eval_check(out: Path):
     def check() -> None:
         read_progress_scores(out / "eval_info.json")
@@ -296,6 +335,7 @@ def run_demo(cfg: DemoConfig) -> dict:
         tasks=list(cfg.tasks),
         eval_infos={row: {t: d / "eval_info.json" for t, d in per.items()} for row, per in pipe.evals.items()},
         diagnostics_path=pipe.diagnostics,
+        probe_path=pipe.probe_diagnostics if pipe.p.probe_play_episodes else None,
         stages=[{"name": r.name, "title": r.title, "status": r.status, "wall_s": r.wall_s} for r in results],
         paths=pipe.paths(),
         total_wall_s=time.perf_counter() - start,

@@ -21,6 +21,9 @@ PAPER_TABLE3 = {
     "claw_act": {"push_duck": 0.6, "cover_duck": 0.7, "push_and_cover_duck": 1.7},
 }
 ROW_TITLES = {"scratch": "Scratch", "claw_act": "claw_act (CLAW-pretrained)"}
+PROBE_KEYS = ("action_probe", "pixel_anchor", "leakage_probe")
+# Headline meters of the main claw-diagnose run, repeated beside the action probe.
+HEADLINE = ("delta_psnr", "latent_effective_rank", "leakage_psnr")
 
 
 def read_progress_scores(eval_info_path: Path) -> list[float]:
@@ -68,16 +71,26 @@ def build_report(
     tasks: list[str],
     eval_infos: dict[str, dict[str, Path]],
     diagnostics_path: Path | None,
+    probe_path: Path | None = None,
     stages: list[dict[str, Any]],
     paths: dict[str, str],
     total_wall_s: float,
 ) -> dict[str, Any]:
-    """The report as a JSON-able dict. `eval_infos[row][task]` is an eval_info.json path."""
+    """The report as a JSON-able dict. `eval_infos[row][task]` is an eval_info.json path; `probe_path` is
+    the claw-diagnose JSON of held-out play with actions (its `action_probe`, `pixel_anchor`,
+    `leakage_probe` are copied as they are; an R² is null where a dimension is constant on the test set)."""
     table = {row: {task: summarise(read_progress_scores(p)) for task, p in per_task.items()}
              for row, per_task in eval_infos.items()}
     diagnostics = {}
     if diagnostics_path is not None and Path(diagnostics_path).is_file():
         diagnostics = flatten_numbers(json.loads(Path(diagnostics_path).read_text()))
+    probe: dict[str, Any] = {}
+    if probe_path is not None and Path(probe_path).is_file():
+        found = json.loads(Path(probe_path).read_text())
+        probe = {k: found[k] for k in PROBE_KEYS if k in found}
+        if "action_probe_note" in found:
+            probe["action_probe_note"] = found["action_probe_note"]
+        probe["probe_dataset"] = found.get("dataset")
     return {
         "preset": preset,
         "tasks": tasks,
@@ -85,6 +98,7 @@ def build_report(
         "paper_table3": PAPER_TABLE3,
         "score": "progress score per trial = stages reached in the episode (sum of the env's stage rewards; Push, Cover 0-1; Push-Cover 0-3)",
         "diagnostics": diagnostics,
+        **probe,
         "stages": stages,
         "total_wall_s": total_wall_s,
         "paths": paths,
@@ -93,6 +107,42 @@ def build_report(
 
 def _cell(s: dict[str, Any]) -> str:
     return f"{s['mean']:.2f} ± {s['std']:.2f} (SEM {s['sem']:.2f}, n={s['n']})"
+
+
+def _num(v: float | None, signed: bool = True) -> str:
+    return "–" if v is None else (f"{v:+.3f}" if signed else f"{v:.3f}")
+
+
+def render_probe(report: dict[str, Any]) -> list[str]:
+    """The action probe table (latents vs the pixel anchor) with ΔPSNR, rank and leakage beside it."""
+    if "action_probe" not in report:
+        note = report.get("action_probe_note")
+        return [f"Action probe: {note}", ""] if note else []
+    ap, pa = report["action_probe"], report["pixel_anchor"]
+    dims = list(ap["r2"])
+    head = [f"| held-out play with actions (`{report.get('probe_dataset')}`) | " + " | ".join(dims) + " | mean dx,dy,dz |",
+            "| --- |" + " --- |" * (len(dims) + 1)]
+    rows = [
+        ("action_probe R² (ridge, latent z)", ap["r2"], _num(ap["mean_r2_xyz"])),
+        (f"pixel_anchor R² (PCA-{pa['pca_components']} of o_(i+s) − o_i)", pa["r2"], _num(pa["mean_r2_xyz"])),
+        ("NN lookup |error| (z)", ap["nn_error"], ""),
+        ("chance |error| (mean action)", ap["nn_error_chance"], ""),
+    ]
+    lines = ["### Action probe", ""] + head
+    for label, values, mean in rows:
+        signed = "R²" in label
+        lines.append(f"| {label} | " + " | ".join(_num(values[d], signed) for d in dims) + f" | {mean} |")
+    lines += ["", f"Pairs {ap['frame_stride']} frame(s) apart: {ap['n_train_pairs']} train / {ap['n_test_pairs']} test "
+                  f"({ap['n_train_episodes']} / {ap['n_test_episodes']} episodes)."]
+    if "leakage_probe" in report:
+        lp = report["leakage_probe"]
+        lines.append(f"leakage_probe (R² of the next absolute state from z): mean {_num(lp['mean_r2'])}; "
+                     f"pixel anchor on the same: {_num(lp['pixel_anchor_mean_r2'])}.")
+    diag = report.get("diagnostics", {})
+    beside = ", ".join(f"{k} {diag[k]:.4g}" for k in HEADLINE if k in diag)
+    if beside:
+        lines.append(f"Beside it (training play): {beside}.")
+    return lines + [""]
 
 
 def render_markdown(report: dict[str, Any]) -> str:
@@ -116,6 +166,7 @@ def render_markdown(report: dict[str, Any]) -> str:
         lines += [f"| {k} | {v:.4g} |" for k, v in report["diagnostics"].items()]
     else:
         lines.append("(no diagnostics JSON was found)")
+    lines += [""] + render_probe(report)
     lines += ["", "## Wall time per stage", "", "| stage | this run | wall time (s) |", "| --- | --- | --- |"]
     for st in report["stages"]:
         lines.append(f"| {st['title']} | {st['status']} | {st['wall_s']:.1f} |")
