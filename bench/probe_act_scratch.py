@@ -68,6 +68,11 @@ def main() -> None:
                     help="start from the preset's act_args (default) or from claw_act's defaults")
     ap.add_argument("--seed", type=int, default=1000, help="lerobot-train seed (claw-demo's)")
     ap.add_argument("--cache", type=Path, default=Path("/tmp/probe_act"))
+    ap.add_argument("--from_run", default=None,
+                    help="reuse the checkpoint of this earlier row (its --name) instead of training: for "
+                         "inference-only levers such as n_action_steps or temporal ensembling (--eval_args)")
+    ap.add_argument("--eval_args", default="", help="extra lerobot-eval flags, space-separated "
+                    "(e.g. '--policy.n_action_steps=1 --policy.temporal_ensemble_coeff=0.01')")
     ap.add_argument("extra", nargs="*", help="extra lerobot-train flags (after --)")
     args = ap.parse_args()
 
@@ -95,12 +100,20 @@ def main() -> None:
              f"--batch_size={batch}", f"--save_freq={steps}", f"--log_freq={max(1, min(100, steps // 10))}",
              "--num_workers=0", f"--seed={args.seed}", "--policy.device=cpu", "--policy.push_to_hub=false",
              "--wandb.enable=false"]
-    t_train = run(train, out / "train.log")
-    ckpt = out / "train" / "checkpoints" / "last" / "pretrained_model"
+    if args.from_run:
+        src = cache / "runs" / f"{args.task}_{args.from_run}"
+        ckpt = src / "train" / "checkpoints" / "last" / "pretrained_model"
+        prev = [json.loads(line) for line in open(cache / "results.jsonl")]
+        prev = next(r for r in prev if r["task"] == args.task and r["name"] == args.from_run)
+        t_train, CPU_S["train"] = prev["train_s"], prev.get("train_cpu_s", float("nan"))
+        steps, batch, args.extra = prev["steps"], prev["batch"], prev["extra"]
+    else:
+        t_train = run(train, out / "train.log")
+        ckpt = out / "train" / "checkpoints" / "last" / "pretrained_model"
     evalc = [str(BIN / "lerobot-eval"), f"--policy.path={ckpt}", "--env.type=claw_ur5", f"--env.task={args.task}",
              f"--eval.n_episodes={args.n}", f"--eval.batch_size={min(args.eval_batch_size, args.n)}",
              "--eval.use_async_envs=false", "--policy.device=cpu", f"--seed={args.eval_seed}",
-             f"--output_dir={out / 'eval'}"]
+             f"--output_dir={out / 'eval'}", *args.eval_args.split()]
     t_eval = run(evalc, out / "eval.log")
     scores = read_progress_scores(out / "eval" / "eval_info.json")
     n = len(scores)
@@ -108,7 +121,7 @@ def main() -> None:
     sd = math.sqrt(sum((s - mean) ** 2 for s in scores) / (n - 1)) if n > 1 else 0.0
     sem = sd / math.sqrt(n)
     row = {"task": args.task, "name": args.name, "steps": steps, "batch": batch, "extra": args.extra,
-           "base": args.base, "mean": mean, "sd": sd, "sem": sem, "n": n, "scores": scores,
+           "base": args.base, "from_run": args.from_run, "eval_args": args.eval_args, "mean": mean, "sd": sd, "sem": sem, "n": n, "scores": scores,
            "eval_seed": args.eval_seed, "train_s": round(t_train, 1), "eval_s": round(t_eval, 1),
            "train_cpu_s": round(CPU_S["train"], 1), "eval_cpu_s": round(CPU_S["eval"], 1),
            "command": " ".join(["bench/probe_act_scratch.py", *sys.argv[1:]])}

@@ -111,3 +111,24 @@ def test_cut_round_trips_and_finetune_keeps_it(tmp_path):
     assert torch.equal(ft_sd["model.encoder_img_feat_input_proj.weight"], pre_sd["model.encoder_img_feat_input_proj.weight"])
     assert not any(p.requires_grad for p in ft.model.backbone.parameters())
     assert ft.predict_action_chunk(batch()).shape[-1] == 4
+
+
+def test_use_state_false_drops_the_state_in_every_stage():
+    from lerobot.utils.constants import OBS_STATE
+
+    dataset_features = {OBS_STATE: {"dtype": "float32", "shape": (7,)}}
+    for stage in ("scratch", "finetune", "pretrain"):
+        inputs, outputs = features()
+        cfg = ClawActConfig(stage=stage, use_state=False, input_features=inputs, output_features=outputs,
+                            device="cpu", **TINY_ACT_KW)
+        cfg.set_dataset_feature_metadata(dataset_features)
+        assert OBS_STATE not in cfg.input_features and CAMERA in cfg.input_features
+    default = ClawActConfig(stage="scratch", input_features=features()[0], output_features=features()[1],
+                            device="cpu", **TINY_ACT_KW)
+    default.set_dataset_feature_metadata(dataset_features)
+    assert OBS_STATE in default.input_features  # the default keeps ACT's inputs
+    policy = ClawActPolicy(cfg)
+    assert policy.config.robot_state_feature is None
+    assert not any("robot_state" in k for k in policy.state_dict())
+    policy.eval()
+    assert policy.predict_action_chunk(batch()).shape[-1] == 4  # a batch with state is fine, it is unused

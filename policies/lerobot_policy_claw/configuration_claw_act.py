@@ -39,6 +39,9 @@ class ClawActConfig(ACTConfig):
             (strides 16 / 8 / 4: 4x4 / 8x8 / 16x16 maps at 64 px). The stages after it are dropped, so an
             earlier cut is also cheaper. It is an architecture field: a fine-tune inherits it from the
             pretrain checkpoint, and the scratch row must be given the same value.
+        use_state: Feed the robot's `observation.state` to ACT (the default, ACT's behaviour). `False` drops
+            it from the inputs in every stage (the policy sees only the cameras), e.g. so that a policy
+            trained on few demos cannot replay trajectories from proprioception instead of looking.
         optimizer_lr / optimizer_lr_backbone / optimizer_weight_decay: the paper's pretraining recipe
             (Adam, lr 1e-4): ACT's AdamW with weight decay 0 is Adam. Batch size 32 and 100 epochs are
             lerobot-train flags (`--batch_size=32 --steps=...`), see docs/claw_act.md.
@@ -50,6 +53,7 @@ class ClawActConfig(ACTConfig):
     stage: str = "pretrain"
     freeze_backbone: bool | None = None
     backbone_layer: str = "layer4"
+    use_state: bool = True
 
     # Paper: Adam, lr 1e-4 (ACT's defaults are 1e-5 with weight decay 1e-4).
     optimizer_lr: float = 1e-4
@@ -102,9 +106,15 @@ class ClawActConfig(ACTConfig):
 
         With `--policy.path` LeRobot keeps the checkpoint's `input_features`; the pretrain data (play
         video) usually has no robot state, the robot demos do. For `finetune` the state input
-        therefore follows the new dataset, so users need no `--policy.input_features=null`.
+        therefore follows the new dataset, so users need no `--policy.input_features=null`. With
+        `use_state=False` the state is dropped in every stage.
         """
-        if self.stage != "finetune" or not self.input_features:
+        if not self.input_features:
+            return
+        if not self.use_state:
+            self.input_features = {k: v for k, v in self.input_features.items() if k != OBS_STATE}
+            return
+        if self.stage != "finetune":
             return
         state = features.get(OBS_STATE)
         inputs = dict(self.input_features)
