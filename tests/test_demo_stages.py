@@ -180,6 +180,9 @@ def test_report_shows_the_action_probe_beside_the_meters(tmp_path):
     section = md.split("### Action probe")[1].split("## Wall time")[0]
     assert "| action_probe R² (ridge, latent z) | +0.500 | +0.600 | +0.700 | – | +0.600 |" in section
     assert "| pixel_anchor R² (PCA-32 of o_(i+s) − o_i) | +0.200 | +0.300 | +0.100 | +0.000 | +0.200 |" in section
+    assert "| NN lookup mean abs. error (z) | 0.200 | 0.200 | 0.200 | 0.200 |  |" in section
+    table = [line for line in section.splitlines() if line.startswith("|")]
+    assert {line.count("|") for line in table} == {7}, "a cell with a '|' in it would break the table"
     assert "leakage_probe" in section and "delta_psnr 0.25" in section and "latent_effective_rank 3.5" in section
     # Without a probe JSON the report has no probe keys and no section.
     bare = build_report(**kwargs)

@@ -125,8 +125,8 @@ def render_probe(report: dict[str, Any]) -> list[str]:
     rows = [
         ("action_probe R² (ridge, latent z)", ap["r2"], _num(ap["mean_r2_xyz"])),
         (f"pixel_anchor R² (PCA-{pa['pca_components']} of o_(i+s) − o_i)", pa["r2"], _num(pa["mean_r2_xyz"])),
-        ("NN lookup |error| (z)", ap["nn_error"], ""),
-        ("chance |error| (mean action)", ap["nn_error_chance"], ""),
+        ("NN lookup mean abs. error (z)", ap["nn_error"], ""),
+        ("chance mean abs. error (train mean action)", ap["nn_error_chance"], ""),
     ]
     lines = ["### Action probe", ""] + head
     for label, values, mean in rows:
