@@ -93,8 +93,8 @@ class _FrameReader:
         self.dataset, self.key, self.backend = dataset, key, video_backend
         self.meta = dataset.meta
 
-    def episode(self, episode: int, rows: np.ndarray, timestamps: np.ndarray, positions: np.ndarray) -> Tensor:
-        """Frames of dataset positions `positions` (rows of `episode`; `rows`/`timestamps` index them)."""
+    def episode(self, episode: int, positions: np.ndarray, timestamps: np.ndarray) -> Tensor:
+        """Frames at dataset positions `positions` of `episode`, whose frame timestamps are `timestamps`."""
         if self.key in self.meta.video_keys:
             from lerobot.datasets.video_utils import decode_video_frames
 
@@ -123,7 +123,7 @@ def encode_probe_pairs(
     for episode in dict.fromkeys(episodes[starts].tolist()):  # episodes in row order
         mine = starts[episodes[starts] == episode]
         needed = np.unique(np.concatenate([mine, mine + stride]))
-        frames = reader.episode(episode, needed, columns["timestamp"][needed], needed)
+        frames = reader.episode(episode, needed, columns["timestamp"][needed])
         where = {int(r): j for j, r in enumerate(needed)}
         for b in range(0, len(mine), ENCODE_BATCH):
             chunk = mine[b : b + ENCODE_BATCH]
