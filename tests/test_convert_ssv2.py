@@ -244,6 +244,16 @@ def test_nothing_usable_exits_nonzero_and_writes_no_dataset(tmp_path):
     assert report["status"] == "empty" and report["skipped_by_reason"] == {"empty_file": 1, "undecodable": 1}
 
 
+def area_resize(frame: np.ndarray, size: int) -> np.ndarray:
+    import cv2
+
+    return cv2.resize(frame, (size, size), interpolation=cv2.INTER_AREA)
+
+
+def mean_abs_error(a: np.ndarray, b: np.ndarray) -> float:
+    return float(np.abs(a.astype(np.float64) - b.astype(np.float64)).mean())
+
+
 def test_test_split_resize_crop_and_bracketed_class_keys(tmp_path):
     videos, labels = make_ssv2(tmp_path, train_ids=[1], test_ids=[3, 4], bracketed_class_keys=True, width=96)
     root = tmp_path / "test_split"
@@ -252,6 +262,22 @@ def test_test_split_resize_crop_and_bracketed_class_keys(tmp_path):
     info = json.loads((root / "meta" / "info.json").read_text())
     assert info["features"]["observation.images.cam"]["shape"] == [32, 32, 3]
     episodes = read_episodes(root, "local/t", camera_key="observation.images.cam")
+    # --crop=center cuts the 96x48 clip to its central 48x48 square before resizing; --crop=none
+    # squashes the whole frame. The bar starts at x=0, outside the square: the two differ by far
+    # more than the two lossy encodes (VP9 source, dataset video) change a frame.
+    squashed_root = tmp_path / "test_split_squashed"
+    run_cli(["claw-convert-ssv2", f"--videos_dir={videos}", f"--labels_dir={labels}", "--repo_id=local/t",
+             f"--root={squashed_root}", "--split=test", "--resize=32", "--crop=none", "--camera_key=observation.images.cam"])  # fmt: skip
+    squashed = read_episodes(squashed_root, "local/t", camera_key="observation.images.cam")
+    for clip_id, cropped_ep, squashed_ep in zip((3, 4), episodes, squashed, strict=True):
+        source = clip_frames(clip_id, expected_length(clip_id), height=48, width=96)
+        want_crop = np.stack([area_resize(f[:, 24:72], 32) for f in source])
+        want_squash = np.stack([area_resize(f, 32) for f in source])
+        for got, own, other in ((cropped_ep, want_crop, want_squash), (squashed_ep, want_squash, want_crop)):
+            frames = got["frames"].transpose(0, 2, 3, 1)  # (T, H, W, 3)
+            assert got["key"] == str(clip_id) and frames.shape == own.shape
+            err_own, err_other = mean_abs_error(frames, own), mean_abs_error(frames, other)
+            assert err_own < 5 and err_other > 4 * err_own, (clip_id, err_own, err_other)
     assert [e["task"] for e in episodes] == ["unlabeled", "unlabeled"]
     assert {int(it["ssv2.class_index"]) for e in episodes for it in e["items"]} == {-1}
     # Bracketed labels.json keys resolve too (the real download drops the brackets, both work).
