@@ -41,14 +41,26 @@ def test_second_run_skips_every_finished_stage(tmp_path, capsys):
     assert "[1/2] stage a ... skipped" in out and "[2/2] stage b ... skipped" in out
 
 
+def _writer_that_sees(path: Path, text: str, seen: Path) -> list[str]:
+    """Like `_writer`, but first records in `seen` whether `path` was there when the command started."""
+    code = (f"import pathlib; p = pathlib.Path({str(path)!r}); "
+            f"pathlib.Path({str(seen)!r}).write_text('present' if p.exists() else 'absent'); p.write_text({text!r})")
+    return [sys.executable, "-c", code]
+
+
 def test_failed_stage_leaves_no_marker_and_its_output_is_redone(tmp_path):
     with pytest.raises(StageFailed, match="exited 1"):
         StageRunner(tmp_path).run_all(_stages(tmp_path, fail_second=True))
-    assert (tmp_path / "out_b.txt").read_text() == "half"  # the half-written output is still there...
+    out_b, seen = tmp_path / "out_b.txt", tmp_path / "seen.txt"
+    assert out_b.read_text() == "half"  # the half-written output is still there...
     assert not (tmp_path / ".stages" / "b.json").exists()
-    results = StageRunner(tmp_path).run_all(_stages(tmp_path))
-    assert [r.status for r in results] == ["skipped", "ran"]  # ...and is removed and redone on resume
-    assert (tmp_path / "logs" / "b.log").exists()
+    # ...and on resume it is removed before the stage runs again (the command does not find it),
+    # then written anew; the finished stage a is not rerun.
+    resumed = [_stages(tmp_path)[0], Stage("b", "stage b", out_b, _writer_that_sees(out_b, "B", seen))]
+    results = StageRunner(tmp_path).run_all(resumed)
+    assert [r.status for r in results] == ["skipped", "ran"]
+    assert seen.read_text() == "absent" and out_b.read_text() == "B"
+    assert (tmp_path / ".stages" / "b.json").exists() and (tmp_path / "logs" / "b.log").exists()
 
 
 def test_marker_without_output_reruns_and_redo_forces_a_stage(tmp_path):
