@@ -9,6 +9,14 @@ The world model descends on both terms (it learns to predict from z alone, the "
 gradient reversal on z makes the LAM ascend on the z-only term with weight δ, so z is pushed to carry
 no more about o_{i+1} than what o_i cannot explain. Sharing t and ε between the passes makes the
 difference loss_zonly - loss_cond a paired, low-variance leakage signal.
+
+`target="residual"` (an option; the paper diffuses the frames themselves, the default "frame")
+makes the conditioned pass diffuse the change x_{i+k} - o_i divided by `residual_scale` instead of
+x_{i+k}: copying o_i is then free, and the loss is spent on what moved — the part z has to explain.
+Predictions add o_i back (`predict`), so every caller still gets frames. The z-only pass has no o_i
+to add a change to, so it still diffuses the frames: that keeps the adversary's question (what does z
+alone say about x_{i+1}?), under which a z that encodes the next arm pose is penalised in full. (A
+z-only pass on the change would only see half of such a leak: the new place, not the old one.)
 """
 
 from __future__ import annotations
@@ -25,9 +33,43 @@ from .uvit import UViT
 from .vpsde import VPSDE
 
 
+TARGETS = ("frame", "residual")
+LOSS_WEIGHTINGS = ("none", "min_snr")
+PREDICTIONS = ("eps", "v")
+
+
 class CLAW(nn.Module):
-    def __init__(self, lam: LatentActionModel, world_model: UViT, sde: VPSDE | None = None):
+    def __init__(
+        self,
+        lam: LatentActionModel,
+        world_model: UViT,
+        sde: VPSDE | None = None,
+        target: str = "frame",
+        residual_scale: float = 0.1,
+        loss_weighting: str = "none",
+        min_snr_gamma: float = 5.0,
+        prediction: str = "eps",
+    ):
+        """`loss_weighting="min_snr"` (an option; the paper's plain ε-MSE is "none") weights each
+        sample's ε-MSE by min(SNR(t), γ) / SNR(t) (Min-SNR-γ, Hang et al. 2023), in both passes alike:
+        the nearly clean times, where x_t gives the frame away and z cannot matter, stop dominating.
+
+        `prediction="v"` (an option; the paper predicts ε, "eps") trains the world model to output
+        v = sqrt(ᾱ) ε - σ x0 (Salimans & Ho 2022) and converts it to ε for the sampler. Its MSE is the
+        x0 error times 1 + SNR: at high noise the world model is trained like a deterministic decoder
+        of x0 from (o_i, z), where z's information matters most, instead of being weighted by SNR ≈ 0."""
         super().__init__()
+        if prediction not in PREDICTIONS:
+            raise ValueError(f"prediction must be one of {PREDICTIONS}, got {prediction!r}")
+        self.prediction = prediction
+        if loss_weighting not in LOSS_WEIGHTINGS:
+            raise ValueError(f"loss_weighting must be one of {LOSS_WEIGHTINGS}, got {loss_weighting!r}")
+        self.loss_weighting, self.min_snr_gamma = loss_weighting, float(min_snr_gamma)
+        if target not in TARGETS:
+            raise ValueError(f"CLAW target must be one of {TARGETS}, got {target!r}")
+        if not residual_scale > 0:
+            raise ValueError(f"residual_scale must be > 0, got {residual_scale}")
+        self.target, self.residual_scale = target, float(residual_scale)
         if lam.latent_dim != world_model.latent_dim:
             raise ValueError(
                 f"LAM latent_dim {lam.latent_dim} != world model latent_dim {world_model.latent_dim}"
@@ -73,22 +115,28 @@ class CLAW(nn.Module):
                 f"clip has {c} transitions but the world model takes at most max_actions={self.max_actions}"
             )
         z = self.encode(frames)  # (B, c, latent)
-        cond, x0 = frames[:, 0], frames[:, 1:]
+        cond, future = frames[:, 0], frames[:, 1:]
+        x0 = self.to_target(future, cond)
         gen_device = generator.device if generator is not None else frames.device
         t = self.sde.sample_time(b, generator=generator, device=gen_device).to(frames.device)
         noise = torch.randn(x0.shape, generator=generator, device=gen_device, dtype=x0.dtype).to(
             frames.device
         )
         x_t = self.sde.add_noise(x0, t, noise)
-        loss_cond = F.mse_loss(self.world_model(x_t, t, z, cond).float(), noise.float())
+        weight = self.time_weight(t)
+        # Without o_i there is no change to diffuse: the z-only pass always diffuses the frames
+        # (same t and ε), so it asks the adversary's question, how much z alone says about x_{i+1}.
+        x_t_z = x_t if self.target == "frame" else self.sde.add_noise(future, t, noise)
+        target_cond, target_z = self.output_target(x0, noise, t), self.output_target(future, noise, t)
+        loss_cond = self._eps_loss(self.world_model(x_t, t, z, cond), target_cond, weight)
         if adversarial:
-            eps_z = self.world_model(x_t, t, grad_reverse(z, delta), None)
-            loss_zonly = F.mse_loss(eps_z.float(), noise.float())
+            eps_z = self.world_model(x_t_z, t, grad_reverse(z, delta), None)
+            loss_zonly = self._eps_loss(eps_z, target_z, weight)
             loss = loss_cond + loss_zonly
         else:
             if measure_zonly:
                 with torch.no_grad():
-                    loss_zonly = F.mse_loss(self.world_model(x_t, t, z, None).float(), noise.float())
+                    loss_zonly = self._eps_loss(self.world_model(x_t_z, t, z, None), target_z, weight)
             else:
                 loss_zonly = torch.full((), float("nan"), device=frames.device)
             loss = loss_cond
@@ -100,6 +148,46 @@ class CLAW(nn.Module):
                 "delta": torch.tensor(float(delta) if adversarial else 0.0, device=frames.device),
             }
         return {"loss": loss, "loss_cond": loss_cond, "loss_zonly": loss_zonly, **extras}
+
+    def output_target(self, x0: Tensor, noise: Tensor, t: Tensor) -> Tensor:
+        """What the world model regresses for x_t = add_noise(x0, t, noise): ε, or v = sqrt(ᾱ) ε - σ x0."""
+        if self.prediction == "eps":
+            return noise
+        mean = self.sde._expand(torch.exp(self.sde.log_mean_coeff(t)), x0)
+        return mean * noise - self.sde._expand(self.sde.sigma(t), x0) * x0
+
+    def eps_from_output(self, out: Tensor, x_t: Tensor, t: Tensor) -> Tensor:
+        """The world model's output as ε̂ (the identity under ε-prediction; ε = sqrt(ᾱ) v + σ x_t)."""
+        if self.prediction == "eps":
+            return out
+        mean = self.sde._expand(torch.exp(self.sde.log_mean_coeff(t)), x_t)
+        return mean * out + self.sde._expand(self.sde.sigma(t), x_t) * x_t
+
+    def time_weight(self, t: Tensor) -> Tensor | None:
+        """Per-sample weight of the ε-MSE at times t (B,), or None for the plain mean."""
+        if self.loss_weighting == "none":
+            return None
+        snr = self.sde.alpha(t) / self.sde.sigma(t).pow(2)
+        return snr.clamp(max=self.min_snr_gamma) / snr
+
+    @staticmethod
+    def _eps_loss(eps: Tensor, noise: Tensor, weight: Tensor | None) -> Tensor:
+        if weight is None:
+            return F.mse_loss(eps.float(), noise.float())
+        per_sample = (eps.float() - noise.float()).pow(2).flatten(1).mean(1)
+        return (weight.to(per_sample.device) * per_sample).mean()
+
+    def to_target(self, future: Tensor, first: Tensor) -> Tensor:
+        """Frames (B, c, C, H, W) -> what the conditioned pass diffuses (the frames, or their scaled change)."""
+        if self.target == "frame":
+            return future
+        return (future - first[:, None]) / self.residual_scale
+
+    def from_target(self, x0: Tensor, first: Tensor | None) -> Tensor:
+        """Inverse of `to_target` (`first=None`: a z-only sample, which is a frame), clamped to [-1, 1]."""
+        if self.target == "residual" and first is not None:
+            x0 = first[:, None] + self.residual_scale * x0
+        return x0.clamp(-1.0, 1.0)
 
     @torch.no_grad()
     def predict(
@@ -130,9 +218,9 @@ class CLAW(nn.Module):
         cond = first if with_cond else None
 
         def eps_fn(x: Tensor, t: Tensor) -> Tensor:
-            return self.world_model(x, t, z, cond)
+            return self.eps_from_output(self.world_model(x, t, z, cond), x, t)
 
-        return probability_flow_sample(eps_fn, self.sde, noise, num_steps=num_steps).clamp(-1.0, 1.0)
+        return self.from_target(probability_flow_sample(eps_fn, self.sde, noise, num_steps=num_steps), cond)
 
     @torch.no_grad()
     def rollout(

@@ -144,13 +144,20 @@ class Block(nn.Module):
         mask: Tensor | None = None,
         skip: Tensor | None = None,
         attend: AttendFn | None = None,
+        mod: tuple[Tensor, ...] | None = None,
     ) -> Tensor:
+        """`mod`: optional per-token adaLN modulation (shift1, scale1, gate1, shift2, scale2, gate2),
+        each broadcastable to x; all zeros is the unmodulated block (gates act as 1 + gate)."""
         if self.skip_linear is not None:
             if skip is None:
                 raise ValueError("this block was built with a long skip; pass the matching in-block output")
             x = self.skip_linear(torch.cat([x, skip], dim=-1))
-        x = x + self.attn(self.norm1(x), mask, attend)
-        return x + self.mlp(self.norm2(x))
+        if mod is None:
+            x = x + self.attn(self.norm1(x), mask, attend)
+            return x + self.mlp(self.norm2(x))
+        shift1, scale1, gate1, shift2, scale2, gate2 = mod
+        x = x + (1 + gate1) * self.attn(self.norm1(x) * (1 + scale1) + shift1, mask, attend)
+        return x + (1 + gate2) * self.mlp(self.norm2(x) * (1 + scale2) + shift2)
 
 
 def patchify(images: Tensor, patch_size: int) -> Tensor:

@@ -16,6 +16,12 @@ No token ever reads a later action or another target frame, so perturbing z_{k>j
 frame j's output bit-for-bit unchanged. In the z-only pass (`cond=None`) the o_i tokens are left out
 of the sequence entirely rather than masked, so nothing about o_i (not even its positional
 embedding) reaches the other tokens and the pass is cheaper.
+
+`action_conditioning="adaln"` (an option; the paper's in-context tokens stay the default) adds a
+per-frame adaLN modulation (DiT's adaLN, zero-initialised so the network starts as the token-only
+one): the tokens of target frame j are shifted, scaled and gated in every block by a projection of
+z_j's embedding and the time token. That keeps the mask's rule (frame j depends on z_{≤j} only) and
+gives z a multiplicative path into every target token instead of ~1/(2N + c) of its attention.
 """
 
 from __future__ import annotations
@@ -34,6 +40,8 @@ from .transformer import (
     timestep_embedding,
     unpatchify,
 )
+
+ACTION_CONDITIONING = ("token", "adaln")
 
 
 def structured_causal_mask(
@@ -128,6 +136,7 @@ class UViT(nn.Module):
         attention: str = "structured",
         zero_init_output: bool = True,
         init: str = "mimetic",
+        action_conditioning: str = "token",
     ):
         """`attention="structured"` runs the mask as block-sparse SDPA calls (FrameBlockAttention);
         "dense" runs one SDPA over the full sequence with `structured_causal_mask`. Same function,
@@ -142,8 +151,14 @@ class UViT(nn.Module):
         wiring of an untrained net pass False.
 
         `init`: "mimetic" (default: xavier linears, mimetic attention, unit-scale spatial embedding)
-        or "vit" (truncated-normal 0.02, U-ViT's own); see `transformer.init_transformer`."""
+        or "vit" (truncated-normal 0.02, U-ViT's own); see `transformer.init_transformer`.
+
+        `action_conditioning`: "token" (the paper: in-context action tokens) or "adaln" (tokens plus
+        the per-frame adaLN modulation described in the module docstring)."""
         super().__init__()
+        if action_conditioning not in ACTION_CONDITIONING:
+            raise ValueError(f"action_conditioning must be one of {ACTION_CONDITIONING}, got {action_conditioning!r}")
+        self.action_conditioning = action_conditioning
         if attention not in ("structured", "dense"):
             raise ValueError(f"attention must be 'structured' or 'dense', got {attention!r}")
         self.attention = attention
@@ -173,6 +188,12 @@ class UViT(nn.Module):
         # the o_i patch at its own place through the q = k attention, the copy path learned first.
         blocks = [*self.in_blocks, self.mid_block, *self.out_blocks]
         init_transformer(self, blocks, [self.pos_action, self.pos_spatial, self.pos_frame], self.pos_spatial, init)
+        self.modulation = None
+        if action_conditioning == "adaln":
+            self.modulation = nn.ModuleList(nn.Linear(dim, 6 * dim) for _ in blocks)
+            for lin in self.modulation:  # adaLN-Zero: starts as the unmodulated network
+                nn.init.zeros_(lin.weight)
+                nn.init.zeros_(lin.bias)
         if zero_init_output:
             nn.init.zeros_(self.decoder_pred.weight)
             nn.init.zeros_(self.decoder_pred.bias)
@@ -216,6 +237,22 @@ class UViT(nn.Module):
         if cond is not None and tuple(cond.shape) != (b, *frame):
             raise ValueError(f"cond must be (B={b}, {frame}), got {tuple(cond.shape)}")
 
+    def _modulations(self, act_tok: Tensor, time_tok: Tensor, prefix: int, n: int) -> list:
+        """Per block: None (token conditioning) or the six (B, L, D) adaLN tensors, zero on the
+        prefix tokens and, on frame j's N tokens, a projection of SiLU(z_j embedding + time)."""
+        blocks = 2 * len(self.in_blocks) + 1
+        if self.modulation is None:
+            return [None] * blocks
+        b, c, d = act_tok.shape
+        cond = nn.functional.silu(act_tok + time_tok)  # (B, c, D)
+        out = []
+        for lin in self.modulation:
+            m = lin(cond).to(act_tok.dtype)  # (B, c, 6D)
+            m = m[:, :, None].expand(b, c, n, 6 * d).reshape(b, c * n, 6 * d)
+            m = torch.cat([m.new_zeros(b, prefix, 6 * d), m], dim=1)  # (B, L, 6D)
+            out.append(m.chunk(6, dim=-1))
+        return out
+
     def forward(self, x_t: Tensor, t: Tensor, z: Tensor, cond: Tensor | None) -> Tensor:
         """x_t (B, c, C, H, W), t (B,), z (B, c, latent_dim), cond (B, C, H, W) or None -> ε (B, c, C, H, W)."""
         self._check(x_t, t, z, cond)
@@ -240,13 +277,14 @@ class UViT(nn.Module):
             mask, attend = self.mask(c, cond is not None, x.device), None
         else:
             mask, attend = None, self.block_attention(c, cond is not None, x.device)
+        mods = iter(self._modulations(act_tok, time_tok, x.shape[1] - c * n, n))
         skips = []
         for block in self.in_blocks:
-            x = block(x, mask, attend=attend)
+            x = block(x, mask, attend=attend, mod=next(mods))
             skips.append(x)
-        x = self.mid_block(x, mask, attend=attend)
+        x = self.mid_block(x, mask, attend=attend, mod=next(mods))
         for block in self.out_blocks:
-            x = block(x, mask, skips.pop(), attend=attend)
+            x = block(x, mask, skips.pop(), attend=attend, mod=next(mods))
         x = self.decoder_pred(self.norm(x[:, -c * n :]))  # (B, cN, p*p*C)
         frames = unpatchify(
             x.view(b, c, n, -1), self.patch_size, self.in_channels, self.image_size, self.image_size

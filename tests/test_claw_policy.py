@@ -106,6 +106,14 @@ def test_delta_indices_follow_tokens_and_stride():
         ({"num_action_tokens": 5}, r"num_action_tokens=5 must be between 1 and .*max_action_tokens=4"),
         ({"frame_stride": 0}, r"frame_stride=0"),
         ({"init_scheme": "kaiming"}, r"init_scheme='kaiming' is not one of mimetic, vit"),
+        ({"lam_tokens": "joint"}, r"lam_tokens='joint' is not one of separate, fusion"),
+        ({"lam_latent_norm": "bn"}, r"lam_latent_norm='bn' is not one of l2, batch_l2"),
+        ({"wm_action_conditioning": "film"}, r"wm_action_conditioning='film' is not one of token, adaln"),
+        ({"diffusion_target": "delta"}, r"diffusion_target='delta' is not one of frame, residual"),
+        ({"residual_scale": 0.0}, r"residual_scale=0.0 must be > 0"),
+        ({"prediction": "x0"}, r"prediction='x0' is not one of eps, v"),
+        ({"loss_weighting": "snr"}, r"loss_weighting='snr' is not one of none, min_snr"),
+        ({"adversarial_start_step": -1}, r"adversarial_start_step=-1 must be >= 0"),
     ],
 )
 def test_bad_numbers_fail_when_the_config_is_built(overrides, message):
@@ -113,12 +121,21 @@ def test_bad_numbers_fail_when_the_config_is_built(overrides, message):
         ClawConfig(**{**TINY, **overrides})
 
 
-def test_init_scheme_names_match_the_model_code():
+def test_option_names_match_the_model_code():
     from lerobot_policy_claw import configuration_claw
 
+    from lerobot_claw.claw import LOSS_WEIGHTINGS, PREDICTIONS, TARGETS
+    from lerobot_claw.lam import LAM_TOKENS, LATENT_NORMS
     from lerobot_claw.transformer import INIT_SCHEMES
+    from lerobot_claw.uvit import ACTION_CONDITIONING
 
     assert configuration_claw.INIT_SCHEMES == INIT_SCHEMES
+    assert configuration_claw.LAM_TOKENS == LAM_TOKENS
+    assert configuration_claw.LATENT_NORMS == LATENT_NORMS
+    assert configuration_claw.ACTION_CONDITIONING == ACTION_CONDITIONING
+    assert configuration_claw.DIFFUSION_TARGETS == TARGETS
+    assert configuration_claw.PREDICTIONS == PREDICTIONS
+    assert configuration_claw.LOSS_WEIGHTINGS == LOSS_WEIGHTINGS
 
 
 def test_dataset_without_camera_fails_in_make_policy(tmp_path):

@@ -18,6 +18,13 @@ from lerobot.optim.schedulers import ConstantWithWarmupSchedulerConfig
 # Mirrors lerobot_claw.transformer.INIT_SCHEMES (kept here so this module imports no model code;
 # tests/test_claw_policy.py checks the two agree).
 INIT_SCHEMES = ("mimetic", "vit")
+# Likewise for lerobot_claw.lam.LAM_TOKENS, uvit.ACTION_CONDITIONING and claw.TARGETS.
+LAM_TOKENS = ("separate", "fusion")
+LATENT_NORMS = ("l2", "batch_l2")
+ACTION_CONDITIONING = ("token", "adaln")
+DIFFUSION_TARGETS = ("frame", "residual")
+PREDICTIONS = ("eps", "v")
+LOSS_WEIGHTINGS = ("none", "min_snr")
 
 # Fields filled from the preset when left at None, so `--policy.preset=small --policy.wm_depth=4`
 # takes the small preset and still honours the explicit override. Keys: ClawConfig field names.
@@ -106,12 +113,29 @@ class ClawConfig(PreTrainedConfig):
         init_scheme: Weight init of both networks (not in the paper): `mimetic` (xavier linears,
             W_q = W_k and W_o W_v = -I attention, unit-scale spatial embedding; learns o_i-copying and
             motion far sooner at small scale, docs/model.md) or `vit` (truncated-normal 0.02, U-ViT's).
+        lam_tokens: LAM token layout (not in the paper's default): `separate` (the paper: one token
+            per patch and frame) or `fusion` (one token per patch location from both frames' patches
+            and their difference; reads motion far sooner at CPU scale, docs/model.md).
+        lam_latent_norm: `l2` (the paper: z = h / ‖h‖) or `batch_l2` (h standardised per dimension
+            over the batch, BatchNorm without affine, then ℓ2: z cannot collapse to one direction).
+        wm_action_conditioning: How z enters the world model: `token` (the paper: in-context action
+            tokens) or `adaln` (the tokens plus a zero-initialised per-frame adaLN modulation).
+        diffusion_target: What the world model diffuses: `frame` (the paper: x_{i+k}) or `residual`
+            ((x_{i+k} - o_i) / residual_scale; predictions add o_i back).
+        residual_scale: Divisor of the residual target (about the change's pixel std; 0.1 in [-1, 1]).
+        prediction: What the world model outputs: `eps` (the paper: ε) or `v` (v = sqrt(ᾱ) ε - σ x0;
+            its loss weighs the x0 error by 1 + SNR, so at high noise the world model learns like a
+            deterministic decoder from (o_i, z); docs/model.md).
+        loss_weighting: `none` (the paper's plain ε-MSE) or `min_snr` (Min-SNR-γ per-sample weights).
+        min_snr_gamma: γ of `min_snr`.
         beta_0 / beta_1: VP-SDE linear β schedule end points (paper 0.1 / 20).
         num_sampling_steps: Euler steps of the probability-flow ODE sampler (paper 50).
         adversarial: Adversarial latent regularisation; False is the paper's "No Adv." ablation.
         adversarial_gamma: γ of the sigmoidal δ schedule (paper 10).
         adversarial_cap: Upper bound of δ (paper 0.999).
         adversarial_steps: *preset* n_steps of the δ schedule; set it to `--steps` (paper 100k).
+        adversarial_start_step: δ stays 0 before this step (the z-only pass still trains the world
+            model), then the schedule runs over `adversarial_steps` (paper 0: from the first step).
         optimizer_lr / optimizer_weight_decay / optimizer_betas / optimizer_eps: AdamW (paper
             3e-4 / 0.03 / (0.99, 0.99); eps is PyTorch's default).
         optimizer_grad_clip_norm: Global gradient-norm clip (not in the paper; 1.0, see docs/claw.md).
@@ -143,8 +167,16 @@ class ClawConfig(PreTrainedConfig):
     wm_heads: int | None = None
     mlp_ratio: float | None = None
     init_scheme: str = "mimetic"
+    lam_tokens: str = "separate"
+    lam_latent_norm: str = "l2"
+    wm_action_conditioning: str = "token"
 
     # Diffusion.
+    diffusion_target: str = "frame"
+    residual_scale: float = 0.1
+    prediction: str = "eps"
+    loss_weighting: str = "none"
+    min_snr_gamma: float = 5.0
     beta_0: float = 0.1
     beta_1: float = 20.0
     num_sampling_steps: int = 50
@@ -154,6 +186,7 @@ class ClawConfig(PreTrainedConfig):
     adversarial_gamma: float = 10.0
     adversarial_cap: float = 0.999
     adversarial_steps: int | None = None
+    adversarial_start_step: int = 0
 
     # Training.
     optimizer_lr: float = 3e-4
@@ -218,6 +251,20 @@ class ClawConfig(PreTrainedConfig):
             raise ClawConfigError(
                 f"--policy.init_scheme={self.init_scheme!r} is not one of {', '.join(INIT_SCHEMES)}"
             )
+        for name, choices in (
+            ("lam_tokens", LAM_TOKENS),
+            ("lam_latent_norm", LATENT_NORMS),
+            ("wm_action_conditioning", ACTION_CONDITIONING),
+            ("diffusion_target", DIFFUSION_TARGETS),
+            ("prediction", PREDICTIONS),
+            ("loss_weighting", LOSS_WEIGHTINGS),
+        ):
+            if getattr(self, name) not in choices:
+                raise ClawConfigError(f"--policy.{name}={getattr(self, name)!r} is not one of {', '.join(choices)}")
+        if not self.residual_scale > 0:
+            raise ClawConfigError(f"--policy.residual_scale={self.residual_scale} must be > 0")
+        if self.adversarial_start_step < 0:
+            raise ClawConfigError(f"--policy.adversarial_start_step={self.adversarial_start_step} must be >= 0")
         if self.adversarial_steps < 1 or self.num_sampling_steps < 1:
             raise ClawConfigError("--policy.adversarial_steps and --policy.num_sampling_steps must be >= 1")
 

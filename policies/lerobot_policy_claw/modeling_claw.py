@@ -35,6 +35,8 @@ def build_model(config: ClawConfig) -> CLAW:
         depth=config.lam_depth,
         heads=config.lam_heads,
         mlp_ratio=config.mlp_ratio,
+        tokens=config.lam_tokens,
+        latent_norm=config.lam_latent_norm,
         **common,
     )
     world_model = UViT(
@@ -43,9 +45,20 @@ def build_model(config: ClawConfig) -> CLAW:
         heads=config.wm_heads,
         mlp_ratio=config.mlp_ratio,
         max_actions=config.max_action_tokens,
+        action_conditioning=config.wm_action_conditioning,
         **common,
     )
-    return CLAW(lam, world_model, VPSDE(beta_0=config.beta_0, beta_1=config.beta_1))
+    sde = VPSDE(beta_0=config.beta_0, beta_1=config.beta_1)
+    return CLAW(
+        lam,
+        world_model,
+        sde,
+        target=config.diffusion_target,
+        residual_scale=config.residual_scale,
+        loss_weighting=config.loss_weighting,
+        min_snr_gamma=config.min_snr_gamma,
+        prediction=config.prediction,
+    )
 
 
 class ClawPolicy(PreTrainedPolicy):
@@ -108,7 +121,10 @@ class ClawPolicy(PreTrainedPolicy):
             return 0.0
         cfg = self.config
         return adversarial_weight(
-            int(self.train_step), cfg.adversarial_steps, cfg.adversarial_gamma, cfg.adversarial_cap
+            int(self.train_step) - cfg.adversarial_start_step,
+            cfg.adversarial_steps,
+            cfg.adversarial_gamma,
+            cfg.adversarial_cap,
         )
 
     def _to_model(self, images: Tensor) -> Tensor:
