@@ -139,14 +139,31 @@ def test_output_shapes_norms_stats_metadata(relabelled, block_world_with_actions
 
 
 def test_latents_pair_frames_within_episodes(relabelled, block_world_with_actions, claw_ckpt):
+    from lerobot_policy_claw.modeling_claw import ClawPolicy
+
     latents = parquet_column(relabelled[0], "action")
     expected = expected_latents(block_world_with_actions, claw_ckpt)
     np.testing.assert_allclose(latents, expected, atol=2e-5)
-    # Episode ends: the last frame is LAM(o_{L-1}, o_{L-1}), the one before pairs with o_{L-1} too;
-    # a pair across the boundary would equal LAM(o_{L-1}, o_0 of the next episode) instead.
-    ep_len = 24
-    assert not np.allclose(latents[ep_len - 1], latents[ep_len], atol=1e-4)
     assert list(target_indices(5, 2)) == [2, 3, 4, 4, 4]
+    # The episode-boundary rule: the last STRIDE frames t of an episode pair with its own last frame,
+    # LAM(o_t, o_{L-1}), never with the frame t + STRIDE of the next episode. Both pairings are
+    # computed here; they differ by far more than the tolerance, so a crossing pair would fail.
+    policy = ClawPolicy.from_pretrained(claw_ckpt)
+    ds = LeRobotDataset(block_world_with_actions[0], root=block_world_with_actions[1], video_backend="pyav")
+    ends = [int(ds.meta.episodes[ep]["dataset_to_index"]) for ep in range(ds.meta.total_episodes)]
+    for end in ends[:-1]:  # every episode that has a next one
+        tail = range(end - STRIDE, end)
+        frame = {i: ds[i][CAMERA] for i in [*tail, end - 1, *(t + STRIDE for t in tail)]}
+        within = torch.stack([torch.stack([frame[t], frame[end - 1]]) for t in tail])
+        across = torch.stack([torch.stack([frame[t], frame[t + STRIDE]]) for t in tail])
+        with torch.no_grad():
+            z_within = policy.encode_latent_actions(within)[:, 0].numpy()
+            z_across = policy.encode_latent_actions(across)[:, 0].numpy()
+        gap = np.abs(z_within - z_across).max(axis=1)  # per frame
+        assert gap.min() > 100 * 2e-5, f"the two pairings must be distinguishable, got {gap}"
+        np.testing.assert_allclose(latents[list(tail)], z_within, atol=2e-5)
+        for got, crossing in zip(latents[list(tail)], z_across, strict=True):
+            assert not np.allclose(got, crossing, atol=2e-5)
 
 
 def test_sharding_covers_every_episode_once():
