@@ -300,11 +300,20 @@ def test_finetune_backbone_gets_no_gradients_and_is_not_optimised(pretrain_run, 
 def test_finetuned_policy_selects_actions(finetune_run, block_world_with_actions):
     policy, pre, post = load_with_processors(finetune_run[0])
     policy.reset()
-    actions = [post(policy.select_action(pre(observation(block_world_with_actions, i)))) for i in range(5)]
+    raw = [policy.select_action(pre(observation(block_world_with_actions, i))).clone() for i in range(5)]
+    actions = [post(r.clone()) for r in raw]
     assert all(a.shape == (1, 2) and torch.isfinite(a).all() for a in actions)
-    # MEAN_STD un-normalisation: outputs are on the scale of the robot actions, not the unit sphere.
+    # Outputs are on the scale of the robot actions, not the unit sphere: the head is a plain
+    # linear layer (its normalised outputs are not unit-norm), and the postprocessor maps them
+    # through the robot dataset's MEAN_STD statistics, action = output * std + mean.
+    assert type(policy.model.action_head) is torch.nn.Linear
+    norms = torch.cat(raw).norm(dim=-1)
+    assert (norms - 1).abs().max() > 1e-3, norms
     stats = LeRobotDatasetMetadata(*block_world_with_actions).stats["action"]
-    assert np.abs(np.stack([a.numpy()[0] for a in actions]) - stats["mean"]).max() < 10 * stats["std"].max()
+    mean, std = (torch.as_tensor(np.asarray(stats[k]), dtype=torch.float32) for k in ("mean", "std"))
+    for r, a in zip(raw, actions, strict=True):
+        torch.testing.assert_close(a, r * std + mean)
+    assert not torch.allclose(torch.cat(actions), torch.cat(raw), atol=1e-3)  # the statistics are not 0 / 1
 
 
 def test_round_trip_folder_and_offline_hub_cache(
@@ -544,4 +553,9 @@ def test_finetuned_policy_runs_in_lerobot_eval_on_claw_ur5(pretrain_run, tmp_pat
         timeout=600,
     )
     info = json.loads(next(out.rglob("eval_info.json")).read_text())
-    assert "pc_success" in json.dumps(info)
+    # One push_duck episode: a score of 0 or 1 stage, and the aggregates are exactly that episode's.
+    metrics, overall = info["per_task"][0]["metrics"], info["overall"]
+    (score,), (success,) = metrics["sum_rewards"], metrics["successes"]
+    assert score in (0.0, 1.0) and success == (score == 1.0), metrics
+    assert overall["n_episodes"] == 1 and overall["avg_sum_reward"] == score
+    assert overall["pc_success"] == 100.0 * success
