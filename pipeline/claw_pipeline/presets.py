@@ -65,6 +65,17 @@ _TINY_ACT = (
     "--policy.n_action_steps=10",
 )
 
+# The options of docs/model.md, "Latents that carry the action" (each a flag whose default is the
+# paper's): what made the latents carry motion and steer the world model at CPU scale.
+_LATENT_ACTION_RECIPE = (
+    "--policy.frame_stride=3",
+    "--policy.lam_tokens=fusion",
+    "--policy.lam_latent_norm=batch_l2",
+    "--policy.wm_action_conditioning=adaln",
+    "--policy.diffusion_target=residual",
+    "--policy.prediction=v",
+)
+
 PRESETS: dict[str, Preset] = {
     "quick": Preset(
         name="quick",
@@ -79,7 +90,7 @@ PRESETS: dict[str, Preset] = {
         # The small preset shrunk further: the point is that every stage runs, not what it learns.
         claw_args=("--policy.preset=small", "--policy.lam_dim=32", "--policy.lam_depth=1", "--policy.lam_heads=2",
                    "--policy.wm_dim=32", "--policy.wm_depth=2", "--policy.wm_heads=2", "--policy.num_sampling_steps=4",
-                   "--policy.diagnostics_freq=0"),
+                   "--policy.diagnostics_freq=0", *_LATENT_ACTION_RECIPE),
         pretrain_steps=4,
         finetune_steps=4,
         scratch_steps=4,
@@ -99,17 +110,18 @@ PRESETS: dict[str, Preset] = {
         eval_episodes=10,
         eval_batch_size=5,
         eval_episode_length=None,
-        # The small preset with two action tokens per sample (3 frames, not 5): a step costs less
-        # than half, and the joint LAM/WM still sees multi-step rollouts.
-        # The small preset shrunk to 16x16 frames with a short-run optimiser (docs/model.md, "Learning at
-        # CPU scale"): at 32x32 a 2-core step costs ~5x more and 300 steps did not leave the zero-output
-        # start; 16x16 with betas (0.9, 0.99) and lr 2e-3 gets the world model to use o_i in ~2000 steps.
-        claw_steps=2000,
+        # The small preset shrunk to 16x16 frames, two action tokens per sample and a short-run
+        # optimiser (docs/model.md, "Learning at CPU scale"), plus the CPU recipe of docs/model.md,
+        # "Latents that carry the action": pairs 3 frames apart (1-2 px of arm motion at 16x16), fused
+        # LAM tokens, batch-standardised latents, adaLN z-conditioning, the residual target and
+        # v-prediction. Each is a flag whose default is the paper's; the table there says what each
+        # one bought on held-out play.
+        claw_steps=5000,
         claw_batch_size=16,
         claw_args=("--policy.preset=small", "--policy.image_size=16", "--policy.lam_dim=48", "--policy.lam_depth=2",
                    "--policy.wm_dim=64", "--policy.wm_depth=2", "--policy.num_action_tokens=2",
                    "--policy.optimizer_lr=2e-3", "--policy.optimizer_betas=[0.9,0.99]",
-                   "--policy.num_sampling_steps=20"),
+                   "--policy.num_sampling_steps=20", *_LATENT_ACTION_RECIPE),
         pretrain_steps=300,
         finetune_steps=300,
         scratch_steps=300,

@@ -118,6 +118,8 @@ class ClawConfig(PreTrainedConfig):
             and their difference; reads motion far sooner at CPU scale, docs/model.md).
         lam_latent_norm: `l2` (the paper: z = h / ‖h‖) or `batch_l2` (h standardised per dimension
             over the batch, BatchNorm without affine, then ℓ2: z cannot collapse to one direction).
+        lam_spatial_position: False leaves the LAM's spatial positional embedding out (a LAM that
+            sees how things move at each place but not where; not in the paper).
         wm_action_conditioning: How z enters the world model: `token` (the paper: in-context action
             tokens) or `adaln` (the tokens plus a zero-initialised per-frame adaLN modulation).
         diffusion_target: What the world model diffuses: `frame` (the paper: x_{i+k}) or `residual`
@@ -169,6 +171,7 @@ class ClawConfig(PreTrainedConfig):
     init_scheme: str = "mimetic"
     lam_tokens: str = "separate"
     lam_latent_norm: str = "l2"
+    lam_spatial_position: bool = True
     wm_action_conditioning: str = "token"
 
     # Diffusion.

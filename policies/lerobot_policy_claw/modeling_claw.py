@@ -37,6 +37,7 @@ def build_model(config: ClawConfig) -> CLAW:
         mlp_ratio=config.mlp_ratio,
         tokens=config.lam_tokens,
         latent_norm=config.lam_latent_norm,
+        spatial_position=config.lam_spatial_position,
         **common,
     )
     world_model = UViT(
