@@ -132,3 +132,35 @@ def test_use_state_false_drops_the_state_in_every_stage():
     assert not any("robot_state" in k for k in policy.state_dict())
     policy.eval()
     assert policy.predict_action_chunk(batch()).shape[-1] == 4  # a batch with state is fine, it is unused
+
+
+def test_oracle_pretrain_regresses_true_actions_and_finetunes_like_latent(tmp_path):
+    import numpy as np
+    from lerobot.configs.policies import PreTrainedConfig
+    from lerobot.configs.types import NormalizationMode
+    from lerobot_policy_claw.modeling_claw_act import SphereLinear
+
+    stats = {"action": {"mean": np.full(4, 0.5), "std": np.full(4, 2.0)}}  # far from unit norm
+    inputs, outputs = features(state=False)
+    latent = ClawActConfig(stage="pretrain", input_features=inputs, output_features=outputs, device="cpu", **TINY_ACT_KW)
+    assert latent.pretrain_targets == "latent" and latent.project_to_sphere  # the default is the paper's
+    assert latent.normalization_mapping["ACTION"] is NormalizationMode.IDENTITY
+    cfg = ClawActConfig(stage="pretrain", pretrain_targets="actions", input_features=inputs, output_features=outputs,
+                        device="cpu", **TINY_ACT_KW)
+    assert cfg.normalization_mapping["ACTION"] is NormalizationMode.MEAN_STD and not cfg.project_to_sphere
+    torch.manual_seed(0)
+    oracle = ClawActPolicy(cfg, dataset_stats=stats)  # real actions are not refused
+    assert not isinstance(oracle.model.action_head, SphereLinear)
+    oracle.save_pretrained(tmp_path / "oracle")
+
+    ft_cfg = PreTrainedConfig.from_pretrained(tmp_path / "oracle")
+    ft_cfg.stage, ft_cfg.pretrained_path = "finetune", tmp_path / "oracle"
+    ft_cfg.input_features, ft_cfg.output_features = features()
+    ft_cfg.__post_init__()
+    ft = ClawActPolicy.from_pretrained(tmp_path / "oracle", config=ft_cfg)
+    assert "model.action_head.weight" in ft.reinitialised_keys  # the head is new, as after latent pretraining
+    sd, osd = ft.state_dict(), oracle.state_dict()
+    assert all(torch.equal(sd[k], osd[k]) for k in sd if k.startswith("model.backbone."))
+
+    with pytest.raises(ValueError, match="pretrain_targets must be one of"):
+        ClawActConfig(stage="pretrain", pretrain_targets="rewards")

@@ -18,6 +18,8 @@ from lerobot.utils.constants import OBS_STATE
 STAGES = ("pretrain", "finetune", "scratch")
 # ResNet stages that can end ACT's backbone (torchvision names), earliest first.
 BACKBONE_LAYERS = ("layer1", "layer2", "layer3", "layer4")
+# What `pretrain` regresses: CLAW latents (the paper) or the play's true actions (the oracle row).
+PRETRAIN_TARGETS = ("latent", "actions")
 
 
 @PreTrainedConfig.register_subclass("claw_act")
@@ -39,6 +41,11 @@ class ClawActConfig(ACTConfig):
             (strides 16 / 8 / 4: 4x4 / 8x8 / 16x16 maps at 64 px). The stages after it are dropped, so an
             earlier cut is also cheaper. It is an architecture field: a fine-tune inherits it from the
             pretrain checkpoint, and the scratch row must be given the same value.
+        pretrain_targets: What the `pretrain` stage regresses. `latent` (the default, the paper): unit-norm
+            latent actions (claw-relabel output), IDENTITY normalisation, sphere-projected head. `actions`:
+            the dataset's true robot actions (play recorded with `claw-sim-record --record_actions=true`),
+            MEAN_STD normalisation, plain head, no unit-norm check: the *oracle* pretraining, the ceiling
+            that perfect latents would give. Fine-tuning from either is the same.
         use_state: Feed the robot's `observation.state` to ACT (the default, ACT's behaviour). `False` drops
             it from the inputs in every stage (the policy sees only the cameras), e.g. so that a policy
             trained on few demos cannot replay trajectories from proprioception instead of looking.
@@ -54,6 +61,7 @@ class ClawActConfig(ACTConfig):
     freeze_backbone: bool | None = None
     backbone_layer: str = "layer4"
     use_state: bool = True
+    pretrain_targets: str = "latent"
 
     # Paper: Adam, lr 1e-4 (ACT's defaults are 1e-5 with weight decay 1e-4).
     optimizer_lr: float = 1e-4
@@ -75,6 +83,10 @@ class ClawActConfig(ACTConfig):
         super().__post_init__()
         if self.stage not in STAGES:
             raise ValueError(f"--policy.stage must be one of {', '.join(STAGES)}; got {self.stage!r}.")
+        if self.pretrain_targets not in PRETRAIN_TARGETS:
+            raise ValueError(
+                f"--policy.pretrain_targets must be one of {', '.join(PRETRAIN_TARGETS)}; got {self.pretrain_targets!r}."
+            )
         if self.backbone_layer not in BACKBONE_LAYERS:
             raise ValueError(
                 f"--policy.backbone_layer must be one of {', '.join(BACKBONE_LAYERS)}; got {self.backbone_layer!r}."
@@ -85,7 +97,7 @@ class ClawActConfig(ACTConfig):
         # checkpoint arrives with IDENTITY and is switched here.
         mapping = dict(self.normalization_mapping)
         action_mode = mapping.get("ACTION", NormalizationMode.IDENTITY)
-        if self.stage == "pretrain":
+        if self.stage == "pretrain" and self.pretrain_targets == "latent":
             mapping["ACTION"] = NormalizationMode.IDENTITY
         elif action_mode == NormalizationMode.IDENTITY:
             mapping["ACTION"] = NormalizationMode.MEAN_STD
@@ -98,8 +110,8 @@ class ClawActConfig(ACTConfig):
 
     @property
     def project_to_sphere(self) -> bool:
-        """Pretraining predicts latent actions, which live on the unit sphere."""
-        return self.stage == "pretrain"
+        """Pretraining predicts latent actions, which live on the unit sphere (not the oracle's actions)."""
+        return self.stage == "pretrain" and self.pretrain_targets == "latent"
 
     def set_dataset_feature_metadata(self, features: dict[str, dict]) -> None:
         """Called by `make_policy` with the training dataset's features before the policy is built.

@@ -71,7 +71,7 @@ class ClawActPolicy(ACTPolicy):
                 "--policy.path=<claw_act pretrain run>/checkpoints/last/pretrained_model (folder or Hub id), "
                 "or train the baseline with --policy.type=claw_act --policy.stage=scratch."
             )
-        if config.stage == "pretrain" and dataset_stats is not None:
+        if config.project_to_sphere and dataset_stats is not None:
             _check_unit_norm_targets(dataset_stats)
         # In finetune every backbone weight comes from the checkpoint, so ImageNet weights would be
         # downloaded only to be overwritten (and fail offline).
