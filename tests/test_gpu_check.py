@@ -1,5 +1,9 @@
 """bench/gpu_check.sh --tiny: every stage of the prepared GPU check runs on CPU, and the summary JSON
-holds every meter of the CPU recipe as a finite number (issue 10, item 5)."""
+holds every meter of the CPU recipe as a finite number (issue 10, item 5).
+
+Cost: 85 CPU-s in all (78 user + 7 sys; nine child processes, up to four at once), so about a
+minute of wall time on the two idle cores. The wall time is not asserted: at load ~10 from other
+jobs, under `nice -n 19`, the same run took 789 s (record 170 s, train 206 s, diagnose 411 s)."""
 
 from __future__ import annotations
 
