@@ -14,11 +14,14 @@ TINY_ACT = [
 ]
 
 
+FIRST_SEED = 3  # not 0: a replay that ignored the record's seeds would not find these episodes
+
+
 @pytest.fixture(scope="module")
 def demos(tmp_path_factory):
     root = tmp_path_factory.mktemp("sim") / "push_duck"
     run_cli(["claw-sim-record", "--task=push_duck", "--episodes=2", "--part_size=1", "--repo_id=local/push_duck",
-             f"--root={root}"], timeout=300)
+             f"--root={root}", f"--seed={FIRST_SEED}"], timeout=300)
     return "local/push_duck", root
 
 
@@ -36,7 +39,7 @@ def test_demos_load_with_lerobot_dataset(demos):
     assert tuple(item["observation.state"].shape) == (7,) and tuple(item["action"].shape) == (4,)
     assert item["task"] == TASKS["push_duck"].instruction
     record = json.loads((root / "meta" / "claw_sim_record.json").read_text())
-    assert [ep["seed"] for ep in record["episodes"]] == [0, 1]
+    assert [ep["seed"] for ep in record["episodes"]] == [FIRST_SEED, FIRST_SEED + 1]
     assert all(ep["success"] for ep in record["episodes"])
     assert sum(ep["steps"] for ep in record["episodes"]) == len(ds)
     assert not root.with_name(root.name + ".parts").exists(), "parts are removed once aggregated"
@@ -51,13 +54,19 @@ def test_recorded_seed_replays_the_episode(demos):
     from claw_sim.teleop import run_episode
 
     repo_id, root = demos
-    ds = LeRobotDataset(repo_id, root=root, video_backend="pyav", episodes=[1])
-    stored = np.stack([ds.hf_dataset[i]["action"] for i in range(len(ds.hf_dataset))])
-    env = ClawTabletopEnv("push_duck")
-    replayed = []
-    run_episode(env, 1, on_step=lambda obs, a: replayed.append(a))
-    env.close()
-    assert np.allclose(np.stack(replayed), stored)
+    record = json.loads((root / "meta" / "claw_sim_record.json").read_text())
+    for entry in record["episodes"]:
+        ds = LeRobotDataset(repo_id, root=root, video_backend="pyav", episodes=[entry["episode_index"]])
+        stored = np.stack([ds.hf_dataset[i]["action"] for i in range(len(ds.hf_dataset))])
+        env = ClawTabletopEnv("push_duck")
+        replayed = []
+        result = run_episode(env, entry["seed"], on_step=lambda obs, a: replayed.append(a))
+        env.close()
+        # Bit for bit (the dataset stores float32), step for step, with the same outcome.
+        replayed = np.stack(replayed).astype(np.float32)
+        assert replayed.shape == stored.shape == (entry["steps"], 4)
+        assert np.array_equal(replayed, stored), np.abs(replayed - stored).max()
+        assert result == {k: entry[k] for k in ("seed", "steps", "score", "success")}
 
 
 @pytest.mark.slow
@@ -72,12 +81,14 @@ def test_act_trains_on_demos_and_lerobot_eval_scores_it(demos, tmp_path):
              "--env.episode_length=8", "--eval.n_episodes=2", "--eval.batch_size=2", "--eval.use_async_envs=false",
              "--policy.device=cpu", f"--output_dir={tmp_path / 'eval'}"], timeout=600)
     info = json.loads((tmp_path / "eval" / "eval_info.json").read_text())
-    overall = info["overall"]
-    assert overall["n_episodes"] == 2
-    # avg_sum_reward is the paper's progress score (0-3 for this task); an 8-step untrained run scores it too.
-    assert 0.0 <= overall["avg_sum_reward"] <= 3.0 and 0.0 <= overall["pc_success"] <= 100.0
-    per_episode = info["per_task"][0]["metrics"]["sum_rewards"]
-    assert len(per_episode) == 2 and all(float(r).is_integer() for r in per_episode)
+    overall, metrics = info["overall"], info["per_task"][0]["metrics"]
+    # Each episode's sum of rewards is its progress score, a whole number of stages (0-3 for this
+    # task), success means all 3; avg_sum_reward and pc_success are exactly their means.
+    scores, successes = metrics["sum_rewards"], metrics["successes"]
+    assert overall["n_episodes"] == len(scores) == len(successes) == 2
+    assert all(s in (0.0, 1.0, 2.0, 3.0) for s in scores), scores
+    assert successes == [s == 3.0 for s in scores], metrics
+    assert overall["avg_sum_reward"] == sum(scores) / 2 and overall["pc_success"] == 100.0 * sum(successes) / 2
 
 
 def test_interrupted_recording_resumes(tmp_path, monkeypatch):
