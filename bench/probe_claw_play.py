@@ -34,6 +34,7 @@ from lerobot_policy_claw.diagnostics import compute_meters
 from lerobot_policy_claw.processor_claw import resize_frames
 
 from lerobot_claw import CLAW, VPSDE, LatentActionModel, UViT, adversarial_weight, effective_rank, psnr
+from lerobot_claw.probes import pca_apply, pca_fit, ridge_probe
 
 TRAIN_SEEDS = {"ur5e": 100_000, "hand": 200_000}  # claw-demo's play seeds
 PROBE_SEED = 900_000
@@ -93,23 +94,6 @@ def pairs_of(frames: torch.Tensor, actions: torch.Tensor, ee: torch.Tensor, stri
             "ee_next": torch.stack(ee_next), "episode": torch.tensor(ep)}  # fmt: skip
 
 
-def ridge_r2(x_tr: torch.Tensor, y_tr: torch.Tensor, x_te: torch.Tensor, y_te: torch.Tensor, ridge: float = 1e-3) -> torch.Tensor:
-    """Per-dim held-out R² of a ridge regression (features standardised on the training set)."""
-    x_tr, y_tr, x_te, y_te = (v.double() for v in (x_tr, y_tr, x_te, y_te))
-    mu, sd = x_tr.mean(0), x_tr.std(0) + 1e-8
-    f_tr = torch.cat([(x_tr - mu) / sd, torch.ones(len(x_tr), 1, dtype=x_tr.dtype)], 1)
-    f_te = torch.cat([(x_te - mu) / sd, torch.ones(len(x_te), 1, dtype=x_te.dtype)], 1)
-    w = torch.linalg.solve(f_tr.T @ f_tr + ridge * len(f_tr) * torch.eye(f_tr.shape[1], dtype=x_tr.dtype), f_tr.T @ y_tr)
-    resid = (f_te @ w - y_te).pow(2).sum(0)
-    return (1 - resid / (y_te - y_te.mean(0)).pow(2).sum(0)).float()
-
-
-def pca_features(train: torch.Tensor, test: torch.Tensor, k: int) -> tuple[torch.Tensor, torch.Tensor]:
-    mu = train.mean(0)
-    _, _, v = torch.linalg.svd(train - mu, full_matrices=False)
-    return (train - mu) @ v[:k].T, (test - mu) @ v[:k].T
-
-
 class Probe:
     """The held-out probe set and its anchors (computed once)."""
 
@@ -118,13 +102,14 @@ class Probe:
         self.train = pairs["episode"] < math.ceil(0.75 * n_eps)
         self.pairs = pairs
         diff = (pairs["next"] - pairs["prev"]).flatten(1)
-        f_tr, f_te = pca_features(diff[self.train], diff[~self.train], latent_dim)
+        mean, components = pca_fit(diff[self.train], latent_dim)
+        f_tr, f_te = pca_apply(diff[self.train], mean, components), pca_apply(diff[~self.train], mean, components)
         self.pixel = self.r2(f_tr, f_te, "action")
         self.pixel_leak = self.r2(f_tr, f_te, "ee_next")
 
     def r2(self, f_tr: torch.Tensor, f_te: torch.Tensor, key: str) -> torch.Tensor:
         y = self.pairs[key]
-        return ridge_r2(f_tr, y[self.train], f_te, y[~self.train])
+        return ridge_probe(f_tr, y[self.train], f_te, y[~self.train])
 
     @torch.no_grad()
     def latents(self, lam: LatentActionModel) -> torch.Tensor:
