@@ -141,3 +141,32 @@ def test_probe_pairs_stay_inside_episodes_and_average_their_window():
     assert pair_starts(episodes, frames, 1, 3).tolist() == [0, 2, 7]  # evenly subsampled
     actions = torch.arange(18, dtype=torch.float64).reshape(9, 2)
     assert pair_targets(actions, np.array([0, 4]), 2).tolist() == [[1.0, 2.0], [9.0, 10.0]]
+
+
+def test_claw_diagnose_refuses_a_non_claw_checkpoint(tmp_path, block_world_dataset):
+    from lerobot.policies.act.configuration_act import ACTConfig
+
+    repo_id, root = block_world_dataset
+    act_dir = tmp_path / "act_ckpt"
+    ACTConfig(pretrained_backbone_weights=None, push_to_hub=False).save_pretrained(act_dir)
+    proc = claw_cli(
+        ["claw-diagnose", f"--policy.path={act_dir}", f"--dataset.repo_id={repo_id}", f"--dataset.root={root}"],
+        check=False,
+    )
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr, proc.stderr
+    assert f"--policy.path={act_dir} is a 'act' checkpoint; claw-diagnose needs a claw one" in proc.stderr
+
+
+def test_claw_diagnose_names_a_camera_the_dataset_lacks(tmp_path_factory, block_world_dataset):
+    repo_id, root = block_world_dataset
+    model_dir = (
+        trained_run(tmp_path_factory, block_world_dataset) / "checkpoints" / "000004" / "pretrained_model"
+    )
+    proc = claw_cli(
+        ["claw-diagnose", f"--policy.path={model_dir}", "--policy.image_key=observation.images.wrist",
+         f"--dataset.repo_id={repo_id}", f"--dataset.root={root}"],
+        check=False,
+    )  # fmt: skip
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr, proc.stderr
+    assert "claw-diagnose: error: --policy.image_key=observation.images.wrist is not a camera of the dataset" in proc.stderr
+    assert "cameras: ['observation.images.front']" in proc.stderr

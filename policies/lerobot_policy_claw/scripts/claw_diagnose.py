@@ -21,6 +21,7 @@ run description (`checkpoint`, `dataset`, `image_key`, `num_samples`, `num_steps
 
 import json
 import logging
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -202,7 +203,11 @@ def diagnose_cli(cfg: DiagnoseConfig) -> dict[str, Any]:
 
 def main() -> None:
     logging.basicConfig(level=logging.INFO, format="%(levelname)s %(message)s")
-    diagnose_cli()
+    try:
+        diagnose_cli()
+    except ValueError as err:  # bad flags, checkpoint or dataset: the message says what to change
+        print(f"claw-diagnose: error: {err}", file=sys.stderr)  # noqa: T201
+        sys.exit(2)
 
 
 if __name__ == "__main__":
