@@ -127,7 +127,8 @@ class CLAW(nn.Module):
         # Without o_i there is no change to diffuse: the z-only pass always diffuses the frames
         # (same t and ε), so it asks the adversary's question, how much z alone says about x_{i+1}.
         x_t_z = x_t if self.target == "frame" else self.sde.add_noise(future, t, noise)
-        target_cond, target_z = self.output_target(x0, noise, t), self.output_target(future, noise, t)
+        target_cond = self.output_target(x0, noise, t)
+        target_z = target_cond if self.target == "frame" else self.output_target(future, noise, t)
         loss_cond = self._eps_loss(self.world_model(x_t, t, z, cond), target_cond, weight)
         if adversarial:
             eps_z = self.world_model(x_t_z, t, grad_reverse(z, delta), None)
