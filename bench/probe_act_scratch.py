@@ -73,6 +73,7 @@ def main() -> None:
                          "inference-only levers such as n_action_steps or temporal ensembling (--eval_args)")
     ap.add_argument("--eval_args", default="", help="extra lerobot-eval flags, space-separated "
                     "(e.g. '--policy.n_action_steps=1 --policy.temporal_ensemble_coeff=0.01')")
+    ap.add_argument("--layout", default="wide", help="claw_sim layout family of the demos and the evaluation (wide | table)")
     ap.add_argument("extra", nargs="*", help="extra lerobot-train flags (after --)")
     args = ap.parse_args()
 
@@ -84,9 +85,11 @@ def main() -> None:
     cache.mkdir(parents=True, exist_ok=True)
     repo = f"local/claw_demo_{args.task}"
     data = cache / (f"demos_{args.task}" if demos == 20 else f"demos_{args.task}_{demos}")
+    if args.layout != "wide":
+        data = data.with_name(f"{data.name}_{args.layout}")
     if not (data / "meta" / "info.json").exists():
         t = run([str(BIN / "claw-sim-record"), f"--task={args.task}", f"--episodes={demos}", f"--repo_id={repo}",
-                 f"--root={data}"], cache / f"record_{args.task}.log")
+                 f"--root={data}", f"--layout={args.layout}"], cache / f"record_{args.task}_{args.layout}.log")
         print(f"recorded {demos} demos of {args.task} in {t:.0f} s")
 
     out = cache / "runs" / f"{args.task}_{args.name}"
@@ -111,7 +114,7 @@ def main() -> None:
         t_train = run(train, out / "train.log")
         ckpt = out / "train" / "checkpoints" / "last" / "pretrained_model"
     evalc = [str(BIN / "lerobot-eval"), f"--policy.path={ckpt}", "--env.type=claw_ur5", f"--env.task={args.task}",
-             f"--eval.n_episodes={args.n}", f"--eval.batch_size={min(args.eval_batch_size, args.n)}",
+             f"--env.layout={args.layout}", f"--eval.n_episodes={args.n}", f"--eval.batch_size={min(args.eval_batch_size, args.n)}",
              "--eval.use_async_envs=false", "--policy.device=cpu", f"--seed={args.eval_seed}",
              f"--output_dir={out / 'eval'}", *args.eval_args.split()]
     t_eval = run(evalc, out / "eval.log")
@@ -121,7 +124,7 @@ def main() -> None:
     sd = math.sqrt(sum((s - mean) ** 2 for s in scores) / (n - 1)) if n > 1 else 0.0
     sem = sd / math.sqrt(n)
     row = {"task": args.task, "name": args.name, "steps": steps, "batch": batch, "extra": args.extra,
-           "base": args.base, "from_run": args.from_run, "eval_args": args.eval_args, "mean": mean, "sd": sd, "sem": sem, "n": n, "scores": scores,
+           "base": args.base, "layout": args.layout, "from_run": args.from_run, "eval_args": args.eval_args, "mean": mean, "sd": sd, "sem": sem, "n": n, "scores": scores,
            "eval_seed": args.eval_seed, "train_s": round(t_train, 1), "eval_s": round(t_eval, 1),
            "train_cpu_s": round(CPU_S["train"], 1), "eval_cpu_s": round(CPU_S["eval"], 1),
            "command": " ".join(["bench/probe_act_scratch.py", *sys.argv[1:]])}

@@ -26,7 +26,7 @@ from gymnasium import spaces
 from ogbench.manipspace import controllers, lie
 
 from claw_sim.scene import build_ik_arm, build_scene, compile_scene
-from claw_sim.tasks import SceneState, StageTracker, get_task, sample_layout
+from claw_sim.tasks import LAYOUTS, SceneState, StageTracker, get_task, sample_layout
 
 MAX_DELTA = 0.03  # metres per control step at |action| = 1
 WORKSPACE = np.array([[0.2, -0.36, 0.012], [0.7, 0.36, 0.35]])  # pinch-point bounds
@@ -51,8 +51,12 @@ class ClawTabletopEnv(gym.Env):
         control_hz: int = 10,
         physics_dt: float = 0.002,
         fast_visuals: bool = True,
+        layout: str = "wide",
     ):
         self.spec_task = get_task(task)
+        if layout not in LAYOUTS:
+            raise ValueError(f"layout={layout!r} is not a claw_ur5 layout; choose one of {list(LAYOUTS)}")
+        self.layout = layout
         self.task = self.spec_task.instruction
         self.task_description = self.spec_task.instruction
         self.task_name = task
@@ -204,7 +208,7 @@ class ClawTabletopEnv(gym.Env):
         super().reset(seed=seed)
         m, d = self.model, self.data
         mujoco.mj_resetData(m, d)
-        layout = sample_layout(self.task_name, self.np_random)
+        layout = sample_layout(self.task_name, self.np_random, self.layout)
         yaw = float(layout["duck_yaw"])
         d.qpos[self._duck_qadr : self._duck_qadr + 7] = [*layout["duck"], 0.001, np.cos(yaw / 2), 0, 0, np.sin(yaw / 2)]
         d.qpos[self._cup_qadr : self._cup_qadr + 7] = [*layout["cup"], 0.001, 1, 0, 0, 0]

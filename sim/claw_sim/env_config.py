@@ -18,7 +18,7 @@ from gymnasium.envs.registration import registry
 from lerobot.configs import FeatureType, PolicyFeature
 from lerobot.envs.configs import EnvConfig
 
-from claw_sim.tasks import GYM_IDS, TASKS
+from claw_sim.tasks import GYM_IDS, LAYOUTS, TASKS
 
 CAMERA_KEY = "observation.images.front"
 
@@ -42,6 +42,7 @@ class ClawUR5EnvConfig(EnvConfig):
     episode_length: int | None = None  # None: the task's default (150 / 150 / 300 steps)
     image_size: int = 64
     embodiment: str = "ur5e"  # or "hand" (the floating second embodiment)
+    layout: str = "wide"  # wide | table: the family of initial layouts (claw_sim.tasks.LAYOUTS)
     features: dict[str, PolicyFeature] = field(default_factory=dict)
     features_map: dict[str, str] = field(
         default_factory=lambda: {
@@ -56,6 +57,8 @@ class ClawUR5EnvConfig(EnvConfig):
             raise ValueError(f"--env.task={self.task!r} is not a claw_ur5 task; choose one of {sorted(TASKS)}")
         if self.embodiment not in ("ur5e", "hand"):
             raise ValueError(f"--env.embodiment={self.embodiment!r}: choose ur5e or hand")
+        if self.layout not in LAYOUTS:
+            raise ValueError(f"--env.layout={self.layout!r}: choose one of {list(LAYOUTS)}")
         if self.fps != 10:
             raise ValueError(f"--env.fps={self.fps}: the simulator's control rate is fixed at 10 Hz")
         size = (self.image_size, self.image_size, 3)
@@ -78,5 +81,6 @@ class ClawUR5EnvConfig(EnvConfig):
         return {
             "image_size": self.image_size,
             "embodiment": self.embodiment,
+            "layout": self.layout,
             "max_episode_steps": self.episode_length or TASKS[self.task].max_episode_steps,
         }

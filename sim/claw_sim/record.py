@@ -32,7 +32,7 @@ import numpy as np
 from lerobot.configs import parser
 from tqdm import tqdm
 
-from claw_sim.tasks import TASKS
+from claw_sim.tasks import LAYOUTS, TASKS
 
 CAMERA_KEY = "observation.images.front"
 MARKER = "claw_sim_record.json"
@@ -59,6 +59,7 @@ class RecordConfig:
     max_attempts: int | None = None  # demo mode: give up after this many seeds; None: 3 x episodes
     part_size: int = 10  # episodes per resumable part
     record_actions: bool = False  # play mode: also write observation.state and action (for evaluation only)
+    layout: str = "wide"  # wide | table: the family of initial layouts (claw_sim.tasks.LAYOUTS)
 
     def validate(self) -> None:
         if self.root is None:
@@ -69,6 +70,8 @@ class RecordConfig:
             raise ValueError(f"--mode={self.mode!r}: choose demo or play")
         if self.embodiment not in STATE_NAMES:
             raise ValueError(f"--embodiment={self.embodiment!r}: choose one of {sorted(STATE_NAMES)}")
+        if self.layout not in LAYOUTS:
+            raise ValueError(f"--layout={self.layout!r}: choose one of {list(LAYOUTS)}")
         if self.record_actions and self.mode != "play":
             raise ValueError("--record_actions=true is a play-mode flag (demo mode always writes the actions); add --mode=play")
         for name in ("episodes", "image_size", "play_steps", "part_size"):
@@ -143,7 +146,11 @@ def record(cfg: RecordConfig) -> dict:
 
     root = Path(cfg.root)
     parts = _parts_dir(root)
-    if (root / "meta" / MARKER).exists() and not parts.exists():
+    if (root / "meta" / MARKER).exists():
+        # The record is written after the aggregation: the dataset is complete. Parts left beside it
+        # were being deleted when the process died (some may be gone already); finish that.
+        if parts.exists():
+            shutil.rmtree(parts)
         summary = json.loads((root / "meta" / MARKER).read_text())
         if len(summary["episodes"]) >= cfg.episodes:
             print(f"{root} is complete ({len(summary['episodes'])} episodes); nothing to do")
@@ -162,7 +169,7 @@ def record(cfg: RecordConfig) -> dict:
     max_attempts = cfg.max_attempts or 3 * cfg.episodes
     text = task_text(cfg)
 
-    env = ClawTabletopEnv(cfg.task, image_size=cfg.image_size, embodiment=cfg.embodiment)
+    env = ClawTabletopEnv(cfg.task, image_size=cfg.image_size, embodiment=cfg.embodiment, layout=cfg.layout)
     bar = tqdm(total=cfg.episodes, initial=len(episodes), desc=f"{cfg.mode} {cfg.task} ({cfg.embodiment})", unit="ep")
     try:
         while len(episodes) < cfg.episodes:
@@ -215,7 +222,9 @@ def record(cfg: RecordConfig) -> dict:
         "skipped_seeds": skipped,
         "attempts": len(episodes) + len(skipped),
     }
-    (root / "meta" / MARKER).write_text(json.dumps(summary, indent=1))
+    marker = root / "meta" / MARKER
+    marker.with_suffix(".tmp").write_text(json.dumps(summary, indent=1))
+    marker.with_suffix(".tmp").replace(marker)  # atomic: a record file means a complete dataset
     shutil.rmtree(parts)
     print(
         f"wrote {len(episodes)} episodes ({sum(ep['steps'] for ep in episodes)} frames) to {root}; "

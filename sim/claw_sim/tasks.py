@@ -140,33 +140,53 @@ def _point_segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> floa
     return float(np.linalg.norm(p - (a + t * ab)))
 
 
-def sample_layout(task: str, rng: np.random.Generator) -> dict[str, np.ndarray]:
+# Layout families (`--env.layout` / `claw-sim-record --layout`). "wide": the duck anywhere in the
+# object bounds with the target 12-20 cm away in any direction. "table": one tabletop set-up with
+# jitter, like a real robot's task: the duck in an 8 x 8 cm patch on the right of the workspace, the
+# target 12-16 cm further from the base (heading within +-20 deg), the cup in an 8 x 8 cm patch on
+# the left, every heading of the duck. docs/claw_act.md ("What made scratch learn") says why: with
+# the object poses *given*, cloning 20 demos reaches 0.1 on held-out wide layouts (it needs ~100-200
+# demos), while 20 demos cover the table family.
+LAYOUTS = ("wide", "table")
+_TABLE_DUCK = np.array([[0.33, -0.12], [0.41, -0.04]])
+_TABLE_CUP = np.array([[0.40, 0.14], [0.48, 0.22]])
+
+
+def sample_layout(task: str, rng: np.random.Generator, layout: str = "wide") -> dict[str, np.ndarray]:
     """Initial xy of the duck, cup and target plus the duck's yaw, by rejection sampling.
 
     Every task uses the same scene; objects a task does not need stay clear of the ones it does
-    (the target 12-20 cm from the duck; the cup at least 18 cm from the duck and off the push path).
+    (the target 12-20 cm from the duck; the cup at least 16 cm from the duck and off the push path).
+    `layout` picks the family (LAYOUTS); the seed fixes the draw within it.
     """
     get_task(task)
+    if layout not in LAYOUTS:
+        raise ValueError(f"layout={layout!r} is not a claw_ur5 layout; choose one of {list(LAYOUTS)}")
+    table = layout == "table"
     uniform = lambda: rng.uniform(OBJECT_BOUNDS[0], OBJECT_BOUNDS[1])  # noqa: E731
     for _ in range(10_000):
-        duck = uniform()
+        duck = rng.uniform(_TABLE_DUCK[0], _TABLE_DUCK[1]) if table else uniform()
         if not _inside(duck, 0.03):
             continue
-        angle = rng.uniform(-np.pi, np.pi)
-        target = duck + rng.uniform(0.12, 0.2) * np.array([np.cos(angle), np.sin(angle)])
+        if table:
+            angle = rng.uniform(-np.pi / 9, np.pi / 9)
+            target = duck + rng.uniform(0.12, 0.16) * np.array([np.cos(angle), np.sin(angle)])
+        else:
+            angle = rng.uniform(-np.pi, np.pi)
+            target = duck + rng.uniform(0.12, 0.2) * np.array([np.cos(angle), np.sin(angle)])
         if not _inside(target, 0.0):
             continue
-        cup = uniform()
+        cup = rng.uniform(_TABLE_CUP[0], _TABLE_CUP[1]) if table else uniform()
         clear_of_push = _point_segment_distance(cup, duck, target) > CUP_RADIUS + DUCK_HALF_EXTENT + 0.06
         far_from_target = np.linalg.norm(cup - target) > CUP_RADIUS + TARGET_HALF + 0.02
         if task == "cover_duck":
             clear_of_push = np.linalg.norm(cup - duck) > 0.18
         if clear_of_push and far_from_target and np.linalg.norm(cup - duck) > 0.16:
             return {"duck": duck, "cup": cup, "target": target, "duck_yaw": np.array(rng.uniform(-np.pi, np.pi))}
-    raise RuntimeError("could not sample a layout; OBJECT_BOUNDS too small")
+    raise RuntimeError(f"could not sample a {layout!r} layout; OBJECT_BOUNDS too small")
 
 
 __all__ = [
-    "TASKS", "GYM_IDS", "TaskSpec", "SceneState", "StageTracker", "get_task", "sample_layout",
+    "TASKS", "GYM_IDS", "TaskSpec", "SceneState", "StageTracker", "get_task", "sample_layout", "LAYOUTS",
     "duck_in_target", "cup_grasped", "cup_over_duck", "DUCK_HEIGHT",
 ]
