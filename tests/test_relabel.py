@@ -5,6 +5,10 @@ from __future__ import annotations
 import hashlib
 import json
 import re
+import signal
+import subprocess
+import time
+from collections import Counter
 from pathlib import Path
 
 import lerobot_policy_claw  # noqa: F401
@@ -53,24 +57,24 @@ def parquet_column(root: Path, key: str) -> np.ndarray:
     return np.stack(pd.concat([pd.read_parquet(f) for f in files])[key].to_numpy())
 
 
-def relabel_cli(dataset, ckpt: Path, out: Path, *extra: str):
+def relabel_args(dataset, ckpt: Path, out: Path, *extra: str) -> list[str]:
     repo_id, root = dataset
-    return run_cli(
-        [
-            "claw-relabel",
-            f"--dataset.repo_id={repo_id}",
-            f"--dataset.root={root}",
-            f"--policy.path={ckpt}",
-            "--output_repo_id=local/relabelled",
-            f"--output_root={out}",
-            "--device=cpu",
-            "--num_workers=0",
-            "--batch_size=16",
-            "--window=10",
-            *extra,
-        ],
-        timeout=300,
-    )
+    return [
+        f"--dataset.repo_id={repo_id}",
+        f"--dataset.root={root}",
+        f"--policy.path={ckpt}",
+        "--output_repo_id=local/relabelled",
+        f"--output_root={out}",
+        "--device=cpu",
+        "--num_workers=0",
+        "--batch_size=16",
+        "--window=10",
+        *extra,
+    ]
+
+
+def relabel_cli(dataset, ckpt: Path, out: Path, *extra: str):
+    return run_cli(["claw-relabel", *relabel_args(dataset, ckpt, out, *extra)], timeout=300)
 
 
 @pytest.fixture(scope="module")
@@ -404,3 +408,157 @@ def test_image_datasets_are_read_through_lerobot(claw_ckpt, tmp_path):
     np.testing.assert_allclose(np.linalg.norm(z16, axis=1), 1.0, atol=1e-5)
     assert (z16 * z32).sum(axis=1).min() > 0.99
     assert json.loads((bf16 / METADATA_FILE).read_text())["autocast"] == "bf16"
+
+
+# --- the promised error and resume paths (docs/relabel.md "Resume and several processes") -------
+
+
+def side_file_windows(work: Path) -> list[tuple[str, int]]:
+    """(window key, pairs) of every entry of every side file in `work`, duplicates included."""
+    entries = []
+    for file in sorted((work / "latents").glob("rank*.npz")):
+        with np.load(file) as data:
+            entries += [(key.replace("_", ":"), data[key].shape[0]) for key in data.files]
+    return entries
+
+
+def kill_when(args: list[str], ready, log: Path, timeout: float = 300) -> None:
+    """Starts the console script `args` (output to `log`) and SIGKILLs it as soon as `ready()` holds."""
+    with open(log, "w") as out:
+        proc = subprocess.Popen([cli(args[0]), *args[1:]], stdout=out, stderr=subprocess.STDOUT)
+        deadline = time.monotonic() + timeout
+        while not ready():
+            assert proc.poll() is None, f"{args[0]} ended before the kill point\n{log.read_text()[-4000:]}"
+            assert time.monotonic() < deadline, f"{args[0]} never reached the kill point"
+            time.sleep(0.01)
+        proc.send_signal(signal.SIGKILL)
+        assert proc.wait(timeout=60) == -signal.SIGKILL
+
+
+def test_a_killed_rank_and_a_killed_write_then_one_process_completes_every_window_once(
+    relabelled, block_world_with_actions, claw_ckpt, tmp_path
+):
+    out, work = tmp_path / "out", tmp_path / "out.claw_relabel_work"
+    # 1) Two ranks; rank 1 gets a real SIGKILL right after its first side-file write. torchrun then
+    #    stops rank 0 too: the run fails and writes no dataset.
+    proc = run_cli(
+        ["torchrun", "--standalone", "--nproc_per_node", "2", cli("claw-relabel"),
+         *relabel_args(block_world_with_actions, claw_ckpt, out, "--save_every=8")],
+        env={"CLAW_RELABEL_DEBUG_KILL": "after_flushes=1,rank=1"}, check=False, timeout=300,
+    )  # fmt: skip
+    assert proc.returncode != 0 and "SIGKILL" in proc.stdout + proc.stderr, proc.stderr[-3000:]
+    assert not out.exists()
+    by_rank = Counter(f.name.split("-")[0] for f in (work / "latents").glob("rank*.npz"))
+    assert by_rank["rank1"] == 1, by_rank  # killed right after it
+    (rank1_file,) = (work / "latents").glob("rank1-*.npz")
+    with np.load(rank1_file) as data:  # rank 1 of 2 takes episodes 1 and 3
+        assert data.files and {int(key.split("_")[0]) % 2 for key in data.files} == {1}
+    # 2) One process resumes (windows are global, not per rank) and is SIGKILLed while it writes the
+    #    derived dataset: pass 2 (`<work>/output`) has started, pass 1 (`output.pass1`) is not removed yet.
+    args = ["claw-relabel", *relabel_args(block_world_with_actions, claw_ckpt, out)]
+    kill_when(args, (work / "output").exists, log=tmp_path / "killed_write.log")
+    assert not out.exists() and (work / "output").is_dir() and (work / "output.pass1").is_dir()
+    # 3) A plain rerun (here keeping the side files, to count them) completes.
+    relabel_cli(block_world_with_actions, claw_ckpt, out, "--keep_work_dir=true")
+    np.testing.assert_allclose(
+        parquet_column(out, "action"), parquet_column(relabelled[0], "action"), atol=1e-6
+    )
+    np.testing.assert_array_equal(parquet_column(out, "index"), np.arange(96))
+    entries = side_file_windows(work)
+    keys = [k for k, _ in entries]
+    # Every window computed exactly once over the three runs: nothing lost, nothing redone.
+    assert len(keys) == len(set(keys)) == 12 and sum(n for _, n in entries) == 96, sorted(entries)
+    assert not (work / "output").exists() and not (work / "output.pass1").exists()
+    assert json.loads((out / METADATA_FILE).read_text())["world_size"] == 1
+
+
+@pytest.fixture(scope="module")
+def block_world_kwargs(block_world_dataset, claw_ckpt):
+    repo_id, root = block_world_dataset
+    return dict(repo_id=repo_id, root=root, policy_path=str(claw_ckpt), output_repo_id="local/resumed",
+                device="cpu", num_workers=0, batch_size=8, window=10, save_every=8,
+                progress=False)  # fmt: skip
+
+
+@pytest.fixture(scope="module")
+def block_world_clean(block_world_kwargs, tmp_path_factory):
+    return relabel_dataset(output_root=tmp_path_factory.mktemp("relabel") / "clean", **block_world_kwargs)
+
+
+def interrupt_after(flushes: int):
+    def hook(_: int, calls=[]) -> None:  # noqa: B006  (call counter)
+        calls.append(1)
+        if len(calls) == flushes:
+            raise Interrupted
+
+    return hook
+
+
+def test_windows_missing_at_the_merge_are_named_and_a_rerun_completes_them(
+    block_world_kwargs, block_world_clean, tmp_path, monkeypatch
+):
+    from claw_dataset_tools import relabel_lib
+
+    compute = relabel_lib.compute_latents
+
+    def a_rank_that_stopped(policy, frames, *args, **kwargs):  # episode 1's windows never get computed
+        frames.windows = [w for w in frames.windows if w.episode != 1]
+        return compute(policy, frames, *args, **kwargs)
+
+    out = tmp_path / "out"
+    monkeypatch.setattr(relabel_lib, "compute_latents", a_rank_that_stopped)
+    message = (
+        "latents missing for 3 windows of episodes [1]; a rank failed or was stopped: rerun the same command"
+    )
+    with pytest.raises(RelabelError, match=re.escape(message)):
+        relabel_dataset(output_root=out, **block_world_kwargs)
+    assert not out.exists()
+    monkeypatch.undo()
+    computed = []
+    relabel_dataset(output_root=out, on_flush=computed.append, **block_world_kwargs)
+    assert computed[-1] == 24  # episode 1 only
+    np.testing.assert_allclose(
+        parquet_column(out, "action"), parquet_column(block_world_clean, "action"), atol=1e-6
+    )
+
+
+def test_a_work_dir_from_another_run_is_refused(
+    block_world_kwargs, block_world_with_actions, claw_ckpt, tmp_path
+):
+    out = tmp_path / "out"
+    work = tmp_path / "out.claw_relabel_work"
+    with pytest.raises(Interrupted):
+        relabel_dataset(output_root=out, on_flush=interrupt_after(1), **block_world_kwargs)
+    saved = sorted(p.name for p in (work / "latents").iterdir())
+    manifest = (work / "manifest.json").read_bytes()
+    other_stride = save_tiny_claw(tmp_path / "stride3", stride=3)
+    repo_id, root = block_world_with_actions
+    cases = [
+        ({"window": 12}, "['window']"),
+        ({"policy_path": str(other_stride)}, "['frame_stride']"),
+        ({"repo_id": repo_id, "root": root}, "['dataset_root']"),
+    ]
+    for overrides, differs in cases:
+        with pytest.raises(RelabelError) as err:
+            relabel_dataset(output_root=out, **{**block_world_kwargs, **overrides})
+        assert str(err.value) == (
+            f"--work_dir={work} holds latents of a different run (differs in {differs}); delete it or pass "
+            "another --work_dir to start over."
+        ), overrides
+        # Refused before anything is computed or written.
+        assert sorted(p.name for p in (work / "latents").iterdir()) == saved
+        assert (work / "manifest.json").read_bytes() == manifest and not out.exists()
+
+
+def test_an_input_that_already_has_original_action_is_refused(relabelled, claw_ckpt, tmp_path):
+    out, _ = relabelled
+    again = tmp_path / "again"
+    with pytest.raises(RelabelError) as err:
+        relabel_dataset(
+            "local/relabelled", out, str(claw_ckpt), "local/again", again, device="cpu", progress=False
+        )
+    assert str(err.value) == (
+        f"--dataset.root={out} already has `original_action` (it is a claw-relabel output?); relabel the "
+        "original dataset instead."
+    )
+    assert not again.exists() and not again.with_name("again.claw_relabel_work").exists()

@@ -19,6 +19,8 @@ Then pretrain: `lerobot-train --policy.type=claw_act --dataset.repo_id=local/pla
 """
 
 import logging
+import os
+import signal
 import sys
 from dataclasses import dataclass, field
 
@@ -73,6 +75,33 @@ class RelabelConfig:
     keep_work_dir: bool = False
 
 
+DEBUG_KILL_ENV = "CLAW_RELABEL_DEBUG_KILL"
+
+
+def _debug_kill_hook():
+    """Test hook: a real SIGKILL of this process right after its N-th side-file write.
+
+    `CLAW_RELABEL_DEBUG_KILL=after_flushes=N` kills every process of the run that gets there;
+    `after_flushes=N,rank=R` only rank R (the `RANK` that torchrun / accelerate set; 0 alone).
+    """
+    spec = os.environ.get(DEBUG_KILL_ENV)
+    if not spec:
+        return None
+    fields = dict(piece.split("=", 1) for piece in spec.split(","))
+    if "rank" in fields and fields["rank"] != os.environ.get("RANK", "0"):
+        return None
+    calls = []
+
+    def kill_after(_pairs_saved: int) -> None:
+        calls.append(1)
+        if len(calls) == int(fields["after_flushes"]):
+            sys.stdout.flush()
+            sys.stderr.flush()
+            os.kill(os.getpid(), signal.SIGKILL)
+
+    return kill_after
+
+
 def _required(value: str, flag: str) -> str:
     if not value:
         raise RelabelError(f"{flag} is required (see `claw-relabel --help`)")
@@ -99,6 +128,7 @@ def relabel(cfg: RelabelConfig) -> None:
         work_dir=cfg.work_dir,
         keep_work_dir=cfg.keep_work_dir,
         save_every=cfg.save_every,
+        on_flush=_debug_kill_hook(),
     )
     if out is not None:
         logging.info("claw-relabel: wrote %s", out)
