@@ -17,7 +17,7 @@ from .probes import (
     ridge_probe,
 )
 from .runtime import keep_freed_memory
-from .sampler import probability_flow_sample, sample_from_generator
+from .sampler import SAMPLERS, network_calls, probability_flow_sample, sample, sample_from_generator
 from .transformer import set_attention_kernel
 from .uvit import UViT, structured_causal_mask
 from .vpsde import VPSDE
@@ -25,6 +25,7 @@ from .vpsde import VPSDE
 __all__ = [
     "CLAW",
     "PRESETS",
+    "SAMPLERS",
     "VPSDE",
     "CEMResult",
     "LatentActionModel",
@@ -40,6 +41,7 @@ __all__ = [
     "mpc_cem",
     "nearest_neighbour_action_error",
     "nearest_neighbour_actions",
+    "network_calls",
     "pca_apply",
     "pca_fit",
     "pixel_difference_features",
@@ -48,6 +50,7 @@ __all__ = [
     "r2_score",
     "ridge_probe",
     "run_mpc",
+    "sample",
     "sample_from_generator",
     "set_attention_kernel",
     "structured_causal_mask",

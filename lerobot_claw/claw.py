@@ -28,7 +28,7 @@ from torch import Tensor, nn
 from .adversarial import grad_reverse
 from .lam import LatentActionModel
 from .metrics import mean_pairwise_cosine
-from .sampler import probability_flow_sample
+from .sampler import check_sampler, sample
 from .uvit import UViT
 from .vpsde import VPSDE
 
@@ -49,6 +49,7 @@ class CLAW(nn.Module):
         loss_weighting: str = "none",
         min_snr_gamma: float = 5.0,
         prediction: str = "eps",
+        sampler: str = "euler",
     ):
         """`loss_weighting="min_snr"` (an option; the paper's plain ε-MSE is "none") weights each
         sample's ε-MSE by min(SNR(t), γ) / SNR(t) (Min-SNR-γ, Hang et al. 2023), in both passes alike:
@@ -57,11 +58,15 @@ class CLAW(nn.Module):
         `prediction="v"` (an option; the paper predicts ε, "eps") trains the world model to output
         v = sqrt(ᾱ) ε - σ x0 (Salimans & Ho 2022) and converts it to ε for the sampler. Its MSE is the
         x0 error times 1 + SNR: at high noise the world model is trained like a deterministic decoder
-        of x0 from (o_i, z), where z's information matters most, instead of being weighted by SNR ≈ 0."""
+        of x0 from (o_i, z), where z's information matters most, instead of being weighted by SNR ≈ 0.
+
+        `sampler` is the PF-ODE solver `predict` and `rollout` use unless told otherwise (`SAMPLERS` of
+        sampler.py; the paper's Euler, "euler", by default)."""
         super().__init__()
         if prediction not in PREDICTIONS:
             raise ValueError(f"prediction must be one of {PREDICTIONS}, got {prediction!r}")
         self.prediction = prediction
+        self.sampler = check_sampler(sampler)
         if loss_weighting not in LOSS_WEIGHTINGS:
             raise ValueError(f"loss_weighting must be one of {LOSS_WEIGHTINGS}, got {loss_weighting!r}")
         self.loss_weighting, self.min_snr_gamma = loss_weighting, float(min_snr_gamma)
@@ -199,11 +204,13 @@ class CLAW(nn.Module):
         generator: torch.Generator | None = None,
         with_cond: bool = True,
         noise: Tensor | None = None,
+        sampler: str | None = None,
     ) -> Tensor:
         """One chunk: first (B, C, H, W), z (B, c, latent) with c <= max_actions -> frames (B, c, C, H, W) in [-1, 1].
 
         `with_cond=False` is the z-only prediction (the leakage meter). Noise is drawn from
-        `generator` unless given, so the result is deterministic for a seeded generator.
+        `generator` unless given, so the result is deterministic for a seeded generator. `sampler`
+        (None = `self.sampler`) names the ODE solver; `num_steps` counts its steps.
         """
         b, c = z.shape[:2]
         if c > self.max_actions:
@@ -221,11 +228,17 @@ class CLAW(nn.Module):
         def eps_fn(x: Tensor, t: Tensor) -> Tensor:
             return self.eps_from_output(self.world_model(x, t, z, cond), x, t)
 
-        return self.from_target(probability_flow_sample(eps_fn, self.sde, noise, num_steps=num_steps), cond)
+        solver = self.sampler if sampler is None else sampler
+        return self.from_target(sample(eps_fn, self.sde, noise, solver, num_steps=num_steps), cond)
 
     @torch.no_grad()
     def rollout(
-        self, first: Tensor, z: Tensor, num_steps: int = 50, generator: torch.Generator | None = None
+        self,
+        first: Tensor,
+        z: Tensor,
+        num_steps: int = 50,
+        generator: torch.Generator | None = None,
+        sampler: str | None = None,
     ) -> Tensor:
         """Any length L: chunks of max_actions latents, each conditioned on the last generated frame.
 
@@ -235,7 +248,9 @@ class CLAW(nn.Module):
             raise ValueError(f"rollout needs latents of shape (B, L>=1, latent_dim), got {tuple(z.shape)}")
         chunks, current = [], first
         for start in range(0, z.shape[1], self.max_actions):
-            chunk = self.predict(current, z[:, start : start + self.max_actions], num_steps, generator)
+            chunk = self.predict(
+                current, z[:, start : start + self.max_actions], num_steps, generator, sampler=sampler
+            )
             chunks.append(chunk)
             current = chunk[:, -1]
         return torch.cat(chunks, dim=1)

@@ -338,3 +338,26 @@ def test_resize_step_clips_frames_and_features():
     )
     assert feats[PipelineFeatureType.OBSERVATION][CAM].shape == (3, 16, 16)
     assert ClawResizeImagesProcessorStep(**step.get_config()) == step
+
+
+def test_policy_sampler_flag_reaches_the_sampler(tmp_path, monkeypatch):
+    """`--policy.sampler` on a saved checkpoint (what claw-diagnose parses; lerobot-train likewise) picks the solver."""
+    import draccus
+    from lerobot_policy_claw import configuration_claw
+
+    from lerobot_claw import SAMPLERS
+    from lerobot_claw import claw as claw_module
+
+    cfg = tiny_config()
+    assert cfg.sampler == "euler" and configuration_claw.SAMPLERS == SAMPLERS
+    ClawPolicy(cfg).save_pretrained(tmp_path)
+    loaded = PreTrainedConfig.from_pretrained(tmp_path, cli_overrides=["--sampler=dpmpp_2m", "--num_sampling_steps=3"])
+    policy = ClawPolicy.from_pretrained(tmp_path, config=loaded)
+    seen, real = [], claw_module.sample
+    monkeypatch.setattr(claw_module, "sample", lambda *a, **k: seen.append((a[3], k["num_steps"])) or real(*a, **k))
+    policy.rollout(torch.rand(1, 3, 16, 16), torch.nn.functional.normalize(torch.randn(1, 2, 32), dim=-1))
+    assert seen == [("dpmpp_2m", 3)]
+    policy.rollout(torch.rand(1, 3, 16, 16), torch.randn(1, 1, 32), sampler="heun", num_steps=2)
+    assert seen[-1] == ("heun", 2)
+    with pytest.raises(ClawConfigError, match="--policy.sampler='rk45' is not one of euler, ddim, heun, dpmpp_2m"):
+        draccus.parse(ClawConfig, args=["--preset=small", "--sampler=rk45"])

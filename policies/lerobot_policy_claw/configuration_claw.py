@@ -25,6 +25,7 @@ ACTION_CONDITIONING = ("token", "adaln")
 DIFFUSION_TARGETS = ("frame", "residual")
 PREDICTIONS = ("eps", "v")
 LOSS_WEIGHTINGS = ("none", "min_snr")
+SAMPLERS = ("euler", "ddim", "heun", "dpmpp_2m")  # lerobot_claw.sampler.SAMPLERS
 
 # Fields filled from the preset when left at None, so `--policy.preset=small --policy.wm_depth=4`
 # takes the small preset and still honours the explicit override. Keys: ClawConfig field names.
@@ -131,7 +132,12 @@ class ClawConfig(PreTrainedConfig):
         loss_weighting: `none` (the paper's plain ε-MSE) or `min_snr` (Min-SNR-γ per-sample weights).
         min_snr_gamma: γ of `min_snr`.
         beta_0 / beta_1: VP-SDE linear β schedule end points (paper 0.1 / 20).
-        num_sampling_steps: Euler steps of the probability-flow ODE sampler (paper 50).
+        num_sampling_steps: Steps of the probability-flow ODE sampler (paper: 50 Euler steps).
+        sampler: The ODE solver of every prediction and rollout: `euler` (the paper's; N+1 network
+            calls for N steps, the final denoise included), `ddim` (first-order exponential
+            integrator, N+1), `heun` (2nd order, 2N+1) or `dpmpp_2m` (DPM-Solver++(2M), multistep
+            2nd order, N+1); the last three step uniformly in log-SNR. `--policy.sampler=dpmpp_2m
+            --policy.num_sampling_steps=9` is 10 network calls per chunk (docs/model.md "Fast sampler").
         adversarial: Adversarial latent regularisation; False is the paper's "No Adv." ablation.
         adversarial_gamma: γ of the sigmoidal δ schedule (paper 10).
         adversarial_cap: Upper bound of δ (paper 0.999).
@@ -183,6 +189,7 @@ class ClawConfig(PreTrainedConfig):
     beta_0: float = 0.1
     beta_1: float = 20.0
     num_sampling_steps: int = 50
+    sampler: str = "euler"
 
     # Adversarial latent regularisation.
     adversarial: bool = True
@@ -261,6 +268,7 @@ class ClawConfig(PreTrainedConfig):
             ("diffusion_target", DIFFUSION_TARGETS),
             ("prediction", PREDICTIONS),
             ("loss_weighting", LOSS_WEIGHTINGS),
+            ("sampler", SAMPLERS),
         ):
             if getattr(self, name) not in choices:
                 raise ClawConfigError(f"--policy.{name}={getattr(self, name)!r} is not one of {', '.join(choices)}")

@@ -59,6 +59,7 @@ def build_model(config: ClawConfig) -> CLAW:
         loss_weighting=config.loss_weighting,
         min_snr_gamma=config.min_snr_gamma,
         prediction=config.prediction,
+        sampler=config.sampler,
     )
 
 
@@ -210,6 +211,7 @@ class ClawPolicy(PreTrainedPolicy):
         latents: Tensor,
         num_steps: int | None = None,
         generator: torch.Generator | None = None,
+        sampler: str | None = None,
     ) -> Tensor:
         """Imagines frames from a first frame and a latent sequence (autoregressive beyond c steps).
 
@@ -218,6 +220,7 @@ class ClawPolicy(PreTrainedPolicy):
             latents: `(B, L, latent_dim)`; any L (chunks of `max_action_tokens`).
             num_steps: ODE steps per chunk; None means `config.num_sampling_steps`.
             generator: Source of the initial noise, for reproducible rollouts.
+            sampler: ODE solver; None means `config.sampler`.
 
         Returns:
             `(B, L, 3, image_size, image_size)` float in [0, 1].
@@ -230,7 +233,9 @@ class ClawPolicy(PreTrainedPolicy):
         device = self.train_step.device
         first = self._to_model(first_frame.to(device))
         steps = self.config.num_sampling_steps if num_steps is None else num_steps
-        frames = self.model.rollout(first, latents.to(device=device, dtype=first.dtype), steps, generator)
+        frames = self.model.rollout(
+            first, latents.to(device=device, dtype=first.dtype), steps, generator, sampler=sampler
+        )
         return ((frames + 1.0) / 2.0).clamp(0.0, 1.0)
 
     def predict_action_chunk(self, batch: dict[str, Tensor], **kwargs: Any) -> Tensor:
