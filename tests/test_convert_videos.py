@@ -45,9 +45,17 @@ def play_folder(tmp_path_factory) -> tuple[Path, Path]:
         os.urandom(3000)
     )  # sorts first: the size probe must skip it
     (videos / "human" / "notes.md").write_text("not a video")
+    # Bad inputs, each a reported skip (docs/convert-videos.md "Bad input"):
+    (videos / "human" / "empty.mp4").write_bytes(b"")  # empty_file
+    whole = write_video(root / "tmp" / "t.webm", clip_frames(7, 30)).read_bytes()
+    (videos / "robot" / "t.webm").write_bytes(whole[: len(whole) // 2])  # truncated
+    write_video(videos / "robot" / "e.mp4", clip_frames(8, 8), codec="libx264")
+    (videos / "robot" / "e.txt").write_bytes(b"caf\xe9 in latin-1")  # bad_sidecar: not UTF-8
     metadata = root / "meta.csv"
     metadata.write_text(
         "path,task,embodiment\nhuman/c.avi,wave at the camera,human\nhuman/gone.mp4,lost,human\n"
+        "../outside.mp4,escape,human\n/abs/clip.mp4,absolute,human\n"  # unsafe_id: leave --videos_dir
+        "human/notes.md,a note,human\n"  # bad_entry: a file, but not one of --extensions
     )
     return videos, metadata
 
@@ -86,16 +94,33 @@ def test_every_video_becomes_one_episode_with_its_task_embodiment_rate_and_size(
     }
 
 
-def test_report_names_the_broken_and_the_missing_video(clean_play):
+def test_report_names_every_bad_file_and_metadata_entry(play_folder, clean_play):
+    videos, metadata = play_folder
     root, _ = clean_play
     report = json.loads((root / "meta" / "claw_conversion_report.json").read_text())
     skips = {s["key"]: s["reason"] for s in report["skipped"]}
-    assert skips == {"human/broken.mov": "undecodable", "human/gone.mp4": "missing_video"}
+    assert skips == {
+        "human/broken.mov": "undecodable",
+        "human/gone.mp4": "missing_video",
+        "human/empty.mp4": "empty_file",
+        "robot/t.webm": "truncated",
+        "robot/e.mp4": "bad_sidecar",
+        "../outside.mp4": "unsafe_id",
+        "/abs/clip.mp4": "unsafe_id",
+        "human/notes.md": "bad_entry",
+    }
+    detail = {s["key"]: s["detail"] for s in report["skipped"]}
+    assert detail["robot/e.mp4"].startswith(f"{videos / 'robot' / 'e.txt'}: unreadable (")
+    truncated = detail["robot/t.webm"]
+    assert truncated.startswith(f"{videos / 'robot' / 't.webm'}: decoded ")
+    assert truncated.endswith("the file is probably truncated")
+    assert detail["human/empty.mp4"] == f"{videos / 'human' / 'empty.mp4'}: file is empty (0 bytes)"
+    assert detail["../outside.mp4"] == f"{metadata}: path '../outside.mp4' leaves --videos_dir"
+    assert detail["human/notes.md"] == f"{metadata}: human/notes.md has an extension outside --extensions"
+    assert all(s["path"] is None for s in report["skipped"] if s["reason"] == "unsafe_id")  # never joined
     assert report["geometry_from"] == "human/c.avi"
-    assert report["extra"]["embodiments_listed"] == {
-        "human": 1,
-        "robot": 4,
-    }  # broken.mov is listed, then skipped
+    # Counted before decoding: broken.mov, empty.mp4 and t.webm are listed (default robot), then skipped.
+    assert report["extra"]["embodiments_listed"] == {"human": 1, "robot": 6}
     assert {e["key"]: e["task"] for e in report["episodes"]} == EXPECTED_TASKS
     assert report["extra"]["sidecar_tasks"] == 1
 
@@ -137,11 +162,24 @@ def test_bad_flags_are_clear_errors(play_folder, tmp_path):
     videos, _ = play_folder
     bad_meta = tmp_path / "meta.json"
     bad_meta.write_text(json.dumps(["robot/a.mp4"]))
+    no_path_column = tmp_path / "no_path.csv"
+    no_path_column.write_text("file,task\nrobot/a.mp4,stack\n")
+    invalid_json = tmp_path / "invalid.json"
+    invalid_json.write_text('{"robot/a.mp4": ')
+    empty_folder = tmp_path / "empty_folder"
+    (empty_folder / "sub").mkdir(parents=True)
+    (empty_folder / "sub" / "notes.md").write_text("not a video")
     from claw_dataset_tools.conversion import ConversionError
     from claw_dataset_tools.convert_videos import ConvertVideosConfig, convert_videos
 
     cases = [
         (dict(metadata_file=bad_meta), "meta.json: unknown JSON shape"),
+        (
+            dict(metadata_file=no_path_column),
+            "no_path.csv: unknown CSV shape: the header must have a 'path' column",
+        ),
+        (dict(metadata_file=invalid_json), r"invalid.json: not valid JSON \("),
+        (dict(videos_dir=empty_folder), "no video with extension mp4/webm/mov/avi/mkv under --videos_dir="),
         (dict(embodiment="robot arm"), "must be a plain tag"),
         (dict(resize=32, height=16, width=16), "either --resize or --height/--width"),
         (dict(videos_dir=tmp_path / "nope"), "is not a folder"),
@@ -164,6 +202,25 @@ def test_bad_flags_are_clear_errors(play_folder, tmp_path):
         check=False,
     )
     assert proc.returncode == 2 and "--videos_dir=" in proc.stderr and "is not a folder" in proc.stderr
+
+
+def test_max_clip_mb_skips_a_video_too_large_to_hold_in_memory(tmp_path):
+    from claw_dataset_tools.convert_videos import ConvertVideosConfig, convert_videos
+
+    videos = tmp_path / "videos"
+    long = write_video(videos / "long.mp4", clip_frames(1, 120), codec="libx264")  # 120 x 48x64x3 = 1.05 MiB
+    write_video(videos / "short.mp4", clip_frames(2, 8), codec="libx264")
+    cfg = ConvertVideosConfig(
+        videos_dir=videos, repo_id="local/x", root=tmp_path / "out", max_clip_mb=1, clips_per_part=2
+    )
+    report = convert_videos(cfg)
+    assert [e["key"] for e in report["episodes"]] == ["short.mp4"]
+    (skip,) = report["skipped"]
+    assert skip["key"] == "long.mp4" and skip["reason"] == "too_large"
+    assert skip["detail"] == (
+        f"{long}: 120 frames at 48x64 need about 1 MiB in memory (limit 1 MiB); "
+        "pass a smaller --resize or raise --max_clip_mb"
+    )
 
 
 @pytest.mark.slow
