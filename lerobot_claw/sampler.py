@@ -99,7 +99,10 @@ def log_snr(sde: VPSDE, t: Tensor) -> Tensor:
 
 
 def time_from_log_snr(sde: VPSDE, lam: Tensor) -> Tensor:
-    """Inverse of `log_snr` for the linear β schedule: the positive root of log sqrt(ᾱ(t)) = -½ softplus(-2λ)."""
+    """Inverse of `log_snr` for the linear β schedule.
+
+    The positive root t of log sqrt(ᾱ(t)) = -½ softplus(-2λ), a quadratic in t.
+    """
     log_mean = -0.5 * torch.nn.functional.softplus(-2.0 * lam)
     d = sde.beta_1 - sde.beta_0
     if d == 0.0:
@@ -110,7 +113,8 @@ def time_from_log_snr(sde: VPSDE, lam: Tensor) -> Tensor:
 def _log_snr_grid(sde: VPSDE, num_steps: int, t_end: float, device) -> Tensor:
     ends = torch.tensor([1.0, t_end], dtype=torch.float64)
     lam = log_snr(sde, ends)
-    ts = time_from_log_snr(sde, torch.linspace(float(lam[0]), float(lam[1]), num_steps + 1, dtype=torch.float64))
+    grid = torch.linspace(float(lam[0]), float(lam[1]), num_steps + 1, dtype=torch.float64)
+    ts = time_from_log_snr(sde, grid)
     ts[0], ts[-1] = 1.0, t_end  # exact end points (the inverse is exact up to rounding)
     return ts.to(device=device, dtype=torch.float32)
 

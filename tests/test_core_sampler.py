@@ -9,7 +9,14 @@ import math
 import pytest
 import torch
 
-from lerobot_claw import SAMPLERS, VPSDE, network_calls, probability_flow_sample, sample, sample_from_generator
+from lerobot_claw import (
+    SAMPLERS,
+    VPSDE,
+    network_calls,
+    probability_flow_sample,
+    sample,
+    sample_from_generator,
+)
 from lerobot_claw.sampler import log_snr, time_from_log_snr
 
 FAST = ("ddim", "heun", "dpmpp_2m")
@@ -128,7 +135,10 @@ def test_convergence_order_on_gaussian_data():
     exact = me * mu + ve * (noise - m1 * mu) / v1
     order, error40 = {}, {}
     for name in SAMPLERS:
-        errs = [float((sample(eps_fn, sde, noise, name, n, final_denoise=False) - exact).abs().max()) for n in (40, 80)]
+        errs = [
+            float((sample(eps_fn, sde, noise, name, n, final_denoise=False) - exact).abs().max())
+            for n in (40, 80)
+        ]
         order[name], error40[name] = math.log2(errs[0] / errs[1]), errs[0]
     assert 0.8 < order["euler"] < 1.2 and 0.8 < order["ddim"] < 1.2, order
     assert order["heun"] > 1.8 and order["dpmpp_2m"] > 1.8, order
