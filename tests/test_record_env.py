@@ -108,3 +108,15 @@ def test_bad_env_name_is_a_clear_error(tmp_path, monkeypatch, capsys):
     monkeypatch.setattr("sys.argv", ["claw-record-env", "--env=crafter", "--task=open_drawer", f"--root={tmp_path / 'y'}"])
     assert rec._main() == 2 and "greedy_wood" in capsys.readouterr().err
     assert not (tmp_path / "x").exists() and not (tmp_path / "y.parts").exists()
+
+
+def test_ogbench_task_filter_gives_an_unlocked_drawer_target():
+    from claw_sim.benchmarks import make_recorder
+
+    recorder = make_recorder("ogbench_scene", task="open_drawer")
+    try:
+        out = recorder.episode(1, 2, lambda image, action: None)
+        u = recorder.env.unwrapped
+        assert out["task"] == "open drawer" and u._target_task == "drawer" and u._cur_button_states[0] == 1
+    finally:
+        recorder.close()

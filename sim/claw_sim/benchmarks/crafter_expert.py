@@ -5,14 +5,16 @@ machine cannot train. `WoodExpert` stands in for it. Every step it reads Crafter
 (`env._sem_view()`: one material or object id per world cell) and the player's position, facing
 and inventory, and then:
 
-1. **Survival first**: it fights a zombie standing next to it (turn to it, `do`; a diagonal one,
-   which can hit but not be hit, it waits for), once it holds 3 wood places a
-   table and makes a wood sword at it (zombies then die in 3 hits instead of 5), sleeps when energy is at most 2 and no zombie is within 8 cells (until it wakes), goes to water and drinks
-   when thirst (drink) is at most 3, and hunts the nearest cow when food is at most 3.
+1. **Survival first**: it fights a zombie standing next to it (turns to it, `do`); a diagonal
+   zombie, which can hit the player but cannot be hit, it waits for. Once it holds 3 wood it
+   places a table and makes a wood sword there (zombies then die in 3 hits instead of 5). It
+   sleeps when energy is at most 2 and no zombie is within 8 cells (until it wakes), walks to
+   water and drinks when drink is at most 3, and hunts the nearest cow when food is at most 3.
 2. **Otherwise it goes for wood**: a breadth-first search over walkable, unoccupied cells (grass,
-   sand, path) finds the nearest cell next to a tree; it walks there, turns to the tree (a move
-   into a non-walkable cell only turns the player) and presses `do`. In crafter 1.8.3 a tree
-   gives one wood and turns into grass, so it then walks to the next tree.
+   sand, path) finds the nearest cell next to a tree; it walks there (following that path while it
+   stays free), turns to the tree (a move into a non-walkable cell only turns the player) and
+   presses `do`. In crafter 1.8.3 a tree gives one wood and turns into grass, so it then walks
+   to the next tree.
 3. **Nothing reachable**: it explores, walking in one random direction for 4-10 steps.
 4. **Imperfection**: with probability `epsilon` (0.05) a step is a uniformly random action
    instead, so the video also shows the other actions and their effects.
@@ -53,6 +55,7 @@ class WoodExpert:
         self._cow_id = env._sem_view._obj_ids[_crafter().objects.Cow]
         self._zombie_id = env._sem_view._obj_ids[_crafter().objects.Zombie]
         self._explore: tuple[tuple[int, int], int] | None = None
+        self._path: list[tuple[int, int]] | None = None  # cells from our position to the target
 
     def act(self) -> int:
         player = self.env._player
@@ -87,28 +90,40 @@ class WoodExpert:
         return self._explore_step(sem) if action is None else action
 
     def _go_and_do(self, sem: np.ndarray, target: np.ndarray) -> int | None:
-        """Next action towards the nearest cell next to a `target` cell (then turn to it and `do`)."""
+        """Next action towards the nearest cell next to a `target` cell (then turn to it and `do`).
+
+        The breadth-first path is kept and followed while it stays valid (we are where it expects,
+        its next cell is still free, its target still there), so the search runs about once per target.
+        """
         action = self._adjacent(target)
         if action is not None:
+            self._path = None
             return action
         pos = tuple(int(v) for v in self.env._player.pos)
-        h, w = sem.shape
         free = self._walkable[sem]
-        first = {pos: None}
+        path = self._path
+        if path is not None and path[0] == pos and len(path) > 2 and target[path[-1]] and free[path[1]]:
+            self._path = path[1:]
+            return MOVES[(path[1][0] - pos[0], path[1][1] - pos[1])]
+        self._path = None
+        h, w = sem.shape
+        parent = {pos: None}
         queue = deque([pos])
         while queue:
             cell = queue.popleft()
             for d in MOVES:
                 x, y = cell[0] + d[0], cell[1] + d[1]
-                if not (0 <= x < h and 0 <= y < w) or (x, y) in first:
+                if not (0 <= x < h and 0 <= y < w) or (x, y) in parent:
                     continue
                 if target[x, y] and cell != pos:
-                    step = cell
-                    while first[step] is not None and first[step] != pos:
-                        step = first[step]
-                    return MOVES[(step[0] - pos[0], step[1] - pos[1])]
+                    path = [(x, y), cell]
+                    while parent[path[-1]] is not None:
+                        path.append(parent[path[-1]])
+                    path.reverse()  # pos, ..., cell next to the target, target
+                    self._path = path[1:]
+                    return MOVES[(path[1][0] - pos[0], path[1][1] - pos[1])]
                 if free[x, y]:
-                    first[(x, y)] = cell
+                    parent[(x, y)] = cell
                     queue.append((x, y))
         return None
 

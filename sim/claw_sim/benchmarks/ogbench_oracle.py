@@ -10,6 +10,8 @@ the target is a button or the drawer (`--task=any`, the default) or the one aske
 (`open_drawer`, `close_drawer`, `push_button`: for per-task lookup sets). A drawer target while
 button 0 has locked the drawer is also redrawn: OGBench proposes it on purpose (weight 0.25), but
 no oracle can move a locked drawer, and with noise 0 it would only give 1,001 frames of failure.
+If 20 draws give no wanted target (say an open drawer when
+`open_drawer` is asked for), the scene is laid out again from seed `seed + 1,000,003 k`, k = 1, 2, ...
 The episode's task text is the target: `open drawer`, `close drawer` or `push button`. The
 oracles plan with numpy's global RNG (timing jitter, the final arm pose); it is seeded from the
 episode seed for that call, so a seed replays its episode exactly.
@@ -26,7 +28,9 @@ import numpy as np
 RENDERS = ("default", "fast", "flat")
 TASKS = ("any", "open_drawer", "close_drawer", "push_button")
 ACTION_NAMES = ["dx", "dy", "dz", "dyaw", "dgripper"]
-MAX_REDRAWS = 200
+DRAWS_PER_RESET = 20
+MAX_RESETS = 50
+RESEED = 1_000_003
 
 
 def apply_render(env, render: str) -> None:
@@ -100,20 +104,27 @@ class OGBenchSceneRecorder:
         task = target_task(info)
         if task not in ("open_drawer", "close_drawer", "push_button"):
             return False
-        if task != "push_button" and int(info["privileged/button_states"][0]) == 0:
+        if task != "push_button" and int(info["privileged/button_0_state"]) == 0:
             return False  # a locked drawer (see the module docstring)
         return self.task == "any" or task == self.task
 
     def episode(self, seed: int, max_steps: int, on_frame) -> dict:
         u = self.env.unwrapped
-        ob, info = self.env.reset(seed=seed)
         redraws = 0
-        while not self._wanted(info):
-            redraws += 1
-            if redraws > MAX_REDRAWS:
-                raise RuntimeError(f"seed {seed}: no {self.task} target in {MAX_REDRAWS} draws")
-            u.set_new_target(return_info=False)
-            info = u.get_reset_info()
+        for attempt in range(MAX_RESETS):
+            # attempt 0 is the episode's seed; a scene where no wanted target can be drawn (e.g. an open
+            # drawer for open_drawer, or a locked one) is laid out again from a derived seed
+            ob, info = self.env.reset(seed=seed + RESEED * attempt)
+            for _ in range(DRAWS_PER_RESET):
+                if self._wanted(info):
+                    break
+                redraws += 1
+                u.set_new_target(return_info=False)
+                info = u.get_reset_info()
+            if self._wanted(info):
+                break
+        else:
+            raise RuntimeError(f"seed {seed}: no {self.task} target in {MAX_RESETS} layouts")
         ob = u.compute_observation() if redraws else ob
         task = target_task(info)
         agent = self.oracles[str(info["privileged/target_task"])]
@@ -134,7 +145,7 @@ class OGBenchSceneRecorder:
             if info["success"]:
                 success = True
                 break
-        return {"task": task.replace("_", " "), "steps": steps, "success": success, "redraws": redraws}
+        return {"task": task.replace("_", " "), "steps": steps, "success": success, "redraws": redraws, "layouts": attempt + 1}
 
     def close(self) -> None:
         self.env.close()
