@@ -73,6 +73,7 @@ def main() -> None:
                          "inference-only levers such as n_action_steps or temporal ensembling (--eval_args)")
     ap.add_argument("--eval_args", default="", help="extra lerobot-eval flags, space-separated "
                     "(e.g. '--policy.n_action_steps=1 --policy.temporal_ensemble_coeff=0.01')")
+    ap.add_argument("--video_backend", default="pyav", help="LeRobot decoder for training (pyav | torchcodec)")
     ap.add_argument("--layout", default="wide", help="claw_sim layout family of the demos and the evaluation (wide | table)")
     ap.add_argument("extra", nargs="*", help="extra lerobot-train flags (after --)")
     args = ap.parse_args()
@@ -99,7 +100,7 @@ def main() -> None:
     policy = ["--policy.type=claw_act", "--policy.stage=scratch", "--policy.pretrained_backbone_weights=null",
               *(p.act_args if args.base == "preset" else ()), *args.extra]
     train = [str(BIN / "lerobot-train"), *policy, f"--dataset.repo_id={repo}", f"--dataset.root={data}",
-             "--dataset.video_backend=pyav", f"--output_dir={out / 'train'}", f"--steps={steps}",
+             f"--dataset.video_backend={args.video_backend}", f"--output_dir={out / 'train'}", f"--steps={steps}",
              f"--batch_size={batch}", f"--save_freq={steps}", f"--log_freq={max(1, min(100, steps // 10))}",
              "--num_workers=0", f"--seed={args.seed}", "--policy.device=cpu", "--policy.push_to_hub=false",
              "--wandb.enable=false"]
@@ -124,7 +125,7 @@ def main() -> None:
     sd = math.sqrt(sum((s - mean) ** 2 for s in scores) / (n - 1)) if n > 1 else 0.0
     sem = sd / math.sqrt(n)
     row = {"task": args.task, "name": args.name, "steps": steps, "batch": batch, "extra": args.extra,
-           "base": args.base, "layout": args.layout, "from_run": args.from_run, "eval_args": args.eval_args, "mean": mean, "sd": sd, "sem": sem, "n": n, "scores": scores,
+           "base": args.base, "layout": args.layout, "video_backend": args.video_backend, "from_run": args.from_run, "eval_args": args.eval_args, "mean": mean, "sd": sd, "sem": sem, "n": n, "scores": scores,
            "eval_seed": args.eval_seed, "train_s": round(t_train, 1), "eval_s": round(t_eval, 1),
            "train_cpu_s": round(CPU_S["train"], 1), "eval_cpu_s": round(CPU_S["eval"], 1),
            "command": " ".join(["bench/probe_act_scratch.py", *sys.argv[1:]])}
