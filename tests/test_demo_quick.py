@@ -26,7 +26,8 @@ def test_quick_demo_writes_a_full_report(quick_run):
     report = json.loads((out / "report.json").read_text())
     md = (out / "report.md").read_text()
     trials = get_preset("quick").eval_episodes
-    for row in ("scratch", "claw_act"):
+    assert report["layout"] == get_preset("quick").layout == "table"
+    for row in ("scratch", "claw_act", "oracle"):
         for task in TASKS:
             cell = report["table3"][row][task]
             # Measured: one score per lerobot-eval trial, each a valid stage count.
@@ -38,8 +39,14 @@ def test_quick_demo_writes_a_full_report(quick_run):
             assert math.isfinite(cell["mean"]) and math.isfinite(cell["std"])
             eval_info = json.loads((out / "eval" / f"{row}_{task}" / "eval_info.json").read_text())
             assert cell["scores"] == eval_info["per_task"][0]["metrics"]["sum_rewards"]
-    table = md.split("## Table 3")[1].split("##")[0]
-    assert "| Push | Cover | Push-Cover |" in table and table.count(f"n={trials})") == 6
+            if row != "scratch":  # p-values of both tests against Scratch, in [0, 1] (or None: no spread)
+                vs = report["vs_scratch"][row][task]
+                for p in (vs["welch"]["p"], vs["permutation"]["p"]):
+                    assert p is None or 0.0 <= p <= 1.0, vs
+    table = md.split("## Table 3")[1].split("###")[0]
+    assert "| Push | Cover | Push-Cover |" in table and table.count(f"n={trials})") == 9
+    assert "`table` layouts" in table and "Oracle" in table
+    assert "### Against Scratch" in md and "### Per-trial scores" in md
     for key in ("delta_psnr", "leakage_psnr", "latent_effective_rank"):
         assert key in report["diagnostics"], f"claw-diagnose figure {key} missing: {report['diagnostics']}"
     # The action probe on held-out play recorded with its actions, beside the meters.
@@ -50,7 +57,7 @@ def test_quick_demo_writes_a_full_report(quick_run):
     assert probe["n_test_episodes"] == 1 and probe["n_train_episodes"] == get_preset("quick").probe_play_episodes - 1
     assert "### Action probe" in md and "pixel_anchor R²" in md and "leakage_probe" in md
     assert all(st["status"] == "ran" and st["wall_s"] > 0 for st in report["stages"])
-    assert len(report["stages"]) == 25
+    assert len(report["stages"]) == 37
     for path in report["paths"].values():
         assert (out / path).exists() or __import__("pathlib").Path(path).exists(), path
     assert "# claw-demo report" in proc.stdout  # printed at the end too
@@ -66,7 +73,7 @@ def test_quick_demo_resumes(quick_run):
     again = run_cli(["claw-demo", "--quick=true", f"--output_dir={out}"], timeout=300)
     report = json.loads((out / "report.json").read_text())
     assert all(st["status"] == "skipped" for st in report["stages"])
-    assert len(re.findall(r"\] .* \.\.\. skipped", again.stdout)) == 25
+    assert len(re.findall(r"\] .* \.\.\. skipped", again.stdout)) == 37
     assert report["table3"] == first["table3"]
     # An interrupted stage: no marker, a half-written output. Only it is redone.
     (out / ".stages" / "eval_claw_act_cover_duck.json").unlink()

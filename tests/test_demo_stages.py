@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import math
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 import pytest
@@ -130,7 +131,7 @@ def test_presets_and_pipeline_commands(tmp_path):
     # The paper's protocol: robot + hand play, 3 fine-tunes, 3 scratch runs, 6 evals, the recording.
     assert {"record_play_ur5e", "record_play_hand", "merge_play", "train_claw", "diagnose_claw", "relabel",
             "pretrain_claw_act", "viz"} <= set(stages)
-    assert sum(n.startswith("eval_") for n in stages) == 6
+    assert sum(n.startswith("eval_") for n in stages) == 9  # scratch, claw_act, oracle x 3 tasks
     ev = stages["eval_claw_act_cover_duck"].command
     assert "--eval.n_episodes=3" in ev and "--env.type=claw_ur5" in ev and "--env.task=cover_duck" in ev
     ft = stages["finetune_push_duck"].command
@@ -221,3 +222,70 @@ def test_probe_stages_record_held_out_play_with_actions(tmp_path):
                                                                            probe_play_episodes=0)).stages()}
     with pytest.raises(ValueError, match="at least 2"):
         Pipeline(DemoConfig(output_dir=tmp_path, quick=True, probe_play_episodes=1))
+
+
+def _flag(command: list[str], name: str) -> str | None:
+    found = [a.split("=", 1)[1] for a in command if a.startswith(f"--{name}=")]
+    return found[-1] if found else None
+
+
+def test_layout_of_demos_evals_and_viz_but_not_play(tmp_path):
+    assert {get_preset(n).layout for n in ("quick", "cpu", "gpu")} == {"table"}
+    assert get_preset("cpu").eval_episodes >= 20  # issue 11: >= 20 trials per cell
+    stages = {s.name: s for s in Pipeline(DemoConfig(output_dir=tmp_path, quick=True)).stages()}
+    for name, st in stages.items():
+        if name.startswith("record_demos_") or name == "viz":
+            assert _flag(st.command, "layout") == "table", name
+        elif name.startswith("eval_"):
+            assert _flag(st.command, "env.layout") == "table", name
+        elif name.startswith(("record_play", "record_probe_play")):
+            # Play stays on the default (wide) layouts the CLAW results were measured on.
+            assert _flag(st.command, "layout") is None, name
+    wide = {s.name: s for s in Pipeline(DemoConfig(output_dir=tmp_path, quick=True, layout="wide")).stages()}
+    assert _flag(wide["eval_oracle_push_duck"].command, "env.layout") == "wide"
+    with pytest.raises(ValueError, match="--layout"):
+        Pipeline(DemoConfig(output_dir=tmp_path, quick=True, layout="moon"))
+
+
+def test_oracle_stages_pretrain_on_the_same_play_with_its_actions(tmp_path):
+    pipe = Pipeline(DemoConfig(output_dir=tmp_path, quick=True))
+    stages = {s.name: s for s in pipe.stages()}
+    for emb in ("ur5e", "hand"):
+        plain, with_actions = stages[f"record_play_{emb}"].command, stages[f"record_play_actions_{emb}"].command
+        assert "--record_actions=true" in with_actions and "--record_actions=true" not in plain
+        # Same embodiment, seeds, episodes and lengths: the same frames (tests/test_sim_record_actions.py).
+        for flag in ("embodiment", "seed", "episodes", "play_steps", "mode"):
+            assert _flag(plain, flag) == _flag(with_actions, flag), (emb, flag)
+        strip = stages[f"strip_state_{emb}"]
+        assert "--operation.type=remove_feature" in strip.command
+        assert "--operation.feature_names=[observation.state]" in strip.command
+        assert _flag(strip.command, "root") == str(stages[f"record_play_actions_{emb}"].output)
+        assert strip.deps == (f"record_play_actions_{emb}",)
+    merge = stages["merge_play_actions"]
+    assert "--operation.type=merge" in merge.command and set(merge.deps) == {"strip_state_ur5e", "strip_state_hand"}
+    assert all(str(stages[f"strip_state_{e}"].output) in _flag(merge.command, "operation.roots") for e in ("ur5e", "hand"))
+    pre = stages["pretrain_oracle"].command
+    latent_pre = stages["pretrain_claw_act"].command
+    assert _flag(pre, "policy.pretrain_targets") == "actions" and _flag(pre, "policy.use_state") == "false"
+    assert _flag(pre, "dataset.root") == str(merge.output) and _flag(pre, "steps") == _flag(latent_pre, "steps")
+    # Same ACT architecture and flags as the latent pretraining, only the targets differ.
+    assert [a for a in latent_pre if a.startswith("--policy.") and "pretrain_targets" not in a] == \
+           [a for a in pre if a.startswith("--policy.") and a not in ("--policy.pretrain_targets=actions", "--policy.use_state=false")]
+    for task in TASKS:
+        ft, claw_ft = stages[f"finetune_oracle_{task}"].command, stages[f"finetune_{task}"].command
+        assert _flag(ft, "policy.path") == str(pipe.oracle_pretrain_run / "checkpoints/last/pretrained_model")
+        assert _flag(ft, "policy.stage") == "finetune" and _flag(ft, "policy.use_state") == "true"
+        for flag in ("steps", "batch_size", "dataset.root", "seed"):
+            assert _flag(ft, flag) == _flag(claw_ft, flag), flag
+        ev = stages[f"eval_oracle_{task}"]
+        assert ev.deps == (f"finetune_oracle_{task}",) and _flag(ev.command, "env.task") == task
+        assert all(s.check is not None for s in (ev, stages[f"finetune_oracle_{task}"]))
+    assert all(stages[n].check is not None for n in ("merge_play_actions", "pretrain_oracle", "strip_state_hand"))
+    # The rows' state choice goes back into the oracle's fine-tune (its pretraining had none).
+    no_state = replace(get_preset("quick"), act_args=(*get_preset("quick").act_args, "--policy.use_state=false"))
+    pipe.p = no_state
+    assert _flag({s.name: s for s in pipe.stages()}["finetune_oracle_push_duck"].command, "policy.use_state") == "false"
+    # --oracle=false: no oracle stages, two rows.
+    bare = Pipeline(DemoConfig(output_dir=tmp_path, quick=True, oracle=False))
+    assert not any("oracle" in s.name or "play_actions" in s.name for s in bare.stages())
+    assert set(bare.evals) == {"scratch", "claw_act"}

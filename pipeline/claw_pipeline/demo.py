@@ -4,6 +4,10 @@ play video (robot arm + a second "hand" embodiment, no actions) → merge → tr
 `claw-diagnose` (and its action probe on held-out UR5e play recorded with its actions) → `claw-relabel` (latent actions) → pretrain `claw_act` on the latents → 20 teleop
 demos per task → fine-tune `claw_act` and train the scratch baseline per task → `lerobot-eval` both
 on Push / Cover / Push-Cover → `claw-viz` recording → report (Table 3 layout, diagnostics, timings).
+Beside it the *oracle* row: the same play recorded again with its true actions (same seeds, so the
+same frames), `observation.state` removed (`lerobot-edit-dataset --operation.type=remove_feature`),
+merged, `claw_act` pretrained on those actions, then fine-tuned and evaluated like `claw_act`.
+Play is recorded on the `wide` layouts; the demos and every evaluation on the preset's `layout`.
 
 Examples:
 
@@ -63,6 +67,11 @@ class DemoConfig:
     pretrain_steps: int | None = None
     finetune_steps: int | None = None
     scratch_steps: int | None = None
+    # Layout family of the demos, the evaluations and claw-viz's policy rollout (wide | table; null = the
+    # preset's, table). Play is always recorded on wide.
+    layout: str | None = None
+    # The oracle row (claw_act pretrained on the play's true actions); false drops its stages.
+    oracle: bool = True
     # Stages run at once when their inputs are ready (null = the preset's: 2 for cpu/quick, 1 for gpu).
     jobs: int | None = None
     # Seed of every lerobot-train run.
@@ -81,8 +90,12 @@ class DemoConfig:
         preset = preset.with_overrides(
             play_episodes=self.play_episodes, probe_play_episodes=self.probe_play_episodes, demo_episodes=self.demo_episodes, eval_episodes=self.eval_episodes,
             claw_steps=self.claw_steps, pretrain_steps=self.pretrain_steps, finetune_steps=self.finetune_steps,
-            scratch_steps=self.scratch_steps, device=self.device,
+            scratch_steps=self.scratch_steps, device=self.device, layout=self.layout,
         )
+        from claw_sim.tasks import LAYOUTS
+
+        if preset.layout not in LAYOUTS:
+            raise ValueError(f"--layout={preset.layout!r}: choose one of {list(LAYOUTS)}")
         bad = [t for t in self.tasks if t not in TASKS]
         if bad or not self.tasks:
             raise ValueError(f"--tasks={self.tasks} must be a non-empty subset of {list(TASKS)}")
@@ -108,15 +121,23 @@ class Pipeline:
         # Evaluation only: never merged into the training play.
         self.probe_play = ("local/claw_demo_probe_play_ur5e", d / "probe_play_ur5e")
         self.latent = ("local/claw_demo_play_latent", d / "play_latent")
+        # The oracle's play: the training play again, with its actions (and states, then removed).
+        self.play_actions = {emb: (f"local/claw_demo_play_actions_{emb}", d / f"play_actions_{emb}") for emb in self.play}
+        self.play_actions_nostate = {emb: (f"local/claw_demo_play_actions_{emb}_nostate", d / f"play_actions_{emb}_nostate")
+                                     for emb in self.play}
+        self.merged_actions = ("local/claw_demo_play_actions", d / "play_actions")
         self.demos = {t: (f"local/claw_demo_{t}", d / f"demos_{t}") for t in cfg.tasks}
         t = self.root / "train"
         self.claw_run, self.pretrain_run = t / "claw", t / "claw_act_pretrain"
         self.finetune_runs = {task: t / f"claw_act_{task}" for task in cfg.tasks}
         self.scratch_runs = {task: t / f"scratch_{task}" for task in cfg.tasks}
+        self.oracle_pretrain_run = t / "oracle_pretrain"
+        self.oracle_runs = {task: t / f"oracle_{task}" for task in cfg.tasks}
+        self.rows = ("scratch", "claw_act", "oracle") if cfg.oracle else ("scratch", "claw_act")
         self.diagnostics = self.root / "diagnostics" / "claw_diagnose.json"
         self.probe_diagnostics = self.root / "diagnostics" / "claw_diagnose_probe_play.json"
         self.evals = {row: {task: self.root / "eval" / f"{row}_{task}" for task in cfg.tasks}
-                      for row in ("scratch", "claw_act")}
+                      for row in self.rows}
         self.rrd = self.root / "viz" / "claw_demo.rrd"
 
     # --- command builders -------------------------------------------------------------------------
@@ -134,10 +155,34 @@ class Pipeline:
         return ["--policy.type=claw_act", f"--policy.stage={stage}", *self.p.act_args,
                 f"--policy.pretrained_backbone_weights={backbone}"]
 
+    def _use_state(self) -> bool:
+        """Whether the ACT rows see `observation.state`: the last `--policy.use_state=` of the preset's
+        ACT flags (ACT's default: true). The oracle pretrains without it and must fine-tune with it."""
+        value = "true"
+        for arg in self.p.act_args:
+            if arg.startswith("--policy.use_state="):
+                value = arg.split("=", 1)[1].strip().lower()
+        return value in ("true", "1", "yes")
+
+    def _record_play(self, emb: str, offset: int, repo: str, root: Path, actions: bool) -> list[str]:
+        # Play keeps the default (wide) layout: the CLAW results were measured on it.
+        return [cli("claw-sim-record"), "--mode=play", f"--embodiment={emb}",
+                *(["--record_actions=true"] if actions else []),
+                f"--episodes={self.p.play_episodes}", f"--play_steps={self.p.play_steps}",
+                f"--seed={100_000 * (offset + 1)}", f"--repo_id={repo}", f"--root={root}",
+                *self.p.extra_record_args]
+
+    def _merge(self, out: tuple[str, Path], sources: list[tuple[str, Path]]) -> list[str]:
+        repos = ",".join(r for r, _ in sources)
+        roots = ",".join(str(r) for _, r in sources)
+        return [cli("lerobot-edit-dataset"), f"--new_repo_id={out[0]}", f"--new_root={out[1]}",
+                "--operation.type=merge", f"--operation.repo_ids=[{repos}]", f"--operation.roots=[{roots}]"]
+
     def _eval(self, ckpt: Path, task: str, out: Path) -> list[str]:
         length = self.p.eval_episode_length
         return [
             cli("lerobot-eval"), f"--policy.path={ckpt}", "--env.type=claw_ur5", f"--env.task={task}",
+            f"--env.layout={self.p.layout}",
             f"--eval.n_episodes={self.p.eval_episodes}",
             f"--eval.batch_size={min(self.p.eval_batch_size, self.p.eval_episodes)}",
             "--eval.use_async_envs=false", f"--policy.device={self.p.device}", f"--output_dir={out}",
@@ -151,10 +196,7 @@ class Pipeline:
             # Disjoint seed ranges: the two embodiments see different layouts, and neither sees the
             # demos' (seeds from 0) or lerobot-eval's (seeds from 1000) layouts.
             s.append(Stage(f"record_play_{emb}", f"record {p.play_episodes} play episodes ({emb})", root,
-                           [cli("claw-sim-record"), "--mode=play", f"--embodiment={emb}",
-                            f"--episodes={p.play_episodes}", f"--play_steps={p.play_steps}",
-                            f"--seed={100_000 * (offset + 1)}", f"--repo_id={repo}", f"--root={root}",
-                            *p.extra_record_args],
+                           self._record_play(emb, offset, repo, root, actions=False),
                            check=_dataset_check(root)))
         if p.probe_play_episodes:
             # Seeds from 900,000: far from the training play (100,000 / 200,000 + episodes), the demos
@@ -166,11 +208,8 @@ class Pipeline:
                                   f"--seed={PROBE_PLAY_SEED}", f"--repo_id={repo}", f"--root={root}",
                                   *p.extra_record_args],
                            check=_dataset_check(root)))
-        repos = ",".join(r for r, _ in self.play.values())
-        roots = ",".join(str(r) for _, r in self.play.values())
         s.append(Stage("merge_play", "merge robot + hand play", self.merged[1],
-                       [cli("lerobot-edit-dataset"), f"--new_repo_id={self.merged[0]}", f"--new_root={self.merged[1]}",
-                        "--operation.type=merge", f"--operation.repo_ids=[{repos}]", f"--operation.roots=[{roots}]"],
+                       self._merge(self.merged, list(self.play.values())),
                        check=_dataset_check(self.merged[1]), deps=tuple(f"record_play_{e}" for e in self.play),
                        before=lambda: _same_robot_type([r for _, r in self.play.values()], "claw_tabletop_play")))
         s.append(Stage("train_claw", f"train claw ({p.claw_steps} steps)", self.claw_run,
@@ -200,10 +239,12 @@ class Pipeline:
                        self._train(self.pretrain_run, self.latent, p.pretrain_steps, p.act_batch_size,
                                    self._act_policy("pretrain")),
                        check=_ckpt_check(self.pretrain_run), deps=("relabel",)))
+        if self.cfg.oracle:
+            s += self._oracle_pretrain_stages()
         for task, (repo, root) in self.demos.items():
-            s.append(Stage(f"record_demos_{task}", f"record {p.demo_episodes} teleop demos ({task})", root,
+            s.append(Stage(f"record_demos_{task}", f"record {p.demo_episodes} teleop demos ({task}, {p.layout} layout)", root,
                            [cli("claw-sim-record"), f"--task={task}", f"--episodes={p.demo_episodes}",
-                            f"--repo_id={repo}", f"--root={root}", *p.extra_record_args],
+                            f"--layout={p.layout}", f"--repo_id={repo}", f"--root={root}", *p.extra_record_args],
                            check=_dataset_check(root)))
         for task, (repo, root) in self.demos.items():
             ft = self.finetune_runs[task]
@@ -216,9 +257,20 @@ class Pipeline:
                            self._train(sc, (repo, root), p.scratch_steps, p.act_batch_size,
                                        self._act_policy("scratch")),
                            check=_ckpt_check(sc), deps=(f"record_demos_{task}",)))
+            if self.cfg.oracle:
+                # Exactly claw_act's fine-tune, from the oracle checkpoint. That one was pretrained
+                # without the state, so the rows' use_state is given back explicitly (docs/claw_act.md).
+                orc = self.oracle_runs[task]
+                s.append(Stage(f"finetune_oracle_{task}", f"fine-tune the oracle on {task} ({p.finetune_steps} steps)", orc,
+                               self._train(orc, (repo, root), p.finetune_steps, p.act_batch_size,
+                                           [f"--policy.path={self.oracle_pretrain_run / CKPT}", "--policy.stage=finetune",
+                                            f"--policy.use_state={str(self._use_state()).lower()}"]),
+                               check=_ckpt_check(orc), deps=("pretrain_oracle", f"record_demos_{task}")))
+        runs = {"scratch": (self.scratch_runs, "scratch_{}"), "claw_act": (self.finetune_runs, "finetune_{}"),
+                "oracle": (self.oracle_runs, "finetune_oracle_{}")}
         for task in self.cfg.tasks:
-            for row, run, dep in (("scratch", self.scratch_runs[task], f"scratch_{task}"),
-                                  ("claw_act", self.finetune_runs[task], f"finetune_{task}")):
+            for row in self.rows:
+                run, dep = runs[row][0][task], runs[row][1].format(task)
                 out = self.evals[row][task]
                 s.append(Stage(f"eval_{row}_{task}", f"lerobot-eval {row} on {task} ({p.eval_episodes} trials)", out,
                                self._eval(run / CKPT, task, out), check=_eval_check(out), deps=(dep,)))
@@ -228,7 +280,7 @@ class Pipeline:
                    f"--dataset.root={self.latent[1]}", f"--claw_path={claw_ckpt}",
                    f"--policy_path={self.finetune_runs[first_task] / CKPT}", f"--task={first_task}",
                    "--episode=0", f"--target_episode={p.play_episodes}", f"--horizon={p.viz_horizon}",
-                   f"--device={p.device}", f"--output={self.rrd}"]
+                   f"--layout={p.layout}", f"--device={p.device}", f"--output={self.rrd}"]
             if p.viz_sampling_steps is not None:
                 viz.append(f"--num_sampling_steps={p.viz_sampling_steps}")
             if p.eval_episode_length:
@@ -237,11 +289,47 @@ class Pipeline:
                            deps=("relabel", f"finetune_{first_task}")))
         return s
 
+    def _oracle_pretrain_stages(self) -> list[Stage]:
+        """The oracle's pretraining: the training play recorded again with its true actions (same
+        embodiments, seeds and lengths, so the same frames), `observation.state` removed from both (its
+        shape differs between the embodiments, 7 vs 4, so they would not merge), merged, and `claw_act`
+        pretrained on the actions, camera only like the latent pretraining."""
+        p, s = self.p, []
+        for offset, (emb, (repo, root)) in enumerate(self.play_actions.items()):
+            s.append(Stage(f"record_play_actions_{emb}", f"record the {p.play_episodes} play episodes again with actions ({emb})",
+                           root, self._record_play(emb, offset, repo, root, actions=True), check=_dataset_check(root)))
+        for emb, (repo, root) in self.play_actions.items():
+            new_repo, new_root = self.play_actions_nostate[emb]
+            s.append(Stage(f"strip_state_{emb}", f"remove observation.state from the play with actions ({emb})", new_root,
+                           [cli("lerobot-edit-dataset"), f"--repo_id={repo}", f"--root={root}",
+                            f"--new_repo_id={new_repo}", f"--new_root={new_root}",
+                            "--operation.type=remove_feature", "--operation.feature_names=[observation.state]"],
+                           check=_dataset_check(new_root, without=("observation.state",), needs=("action",)),
+                           deps=(f"record_play_actions_{emb}",)))
+        sources = list(self.play_actions_nostate.values())
+        s.append(Stage("merge_play_actions", "merge robot + hand play with actions", self.merged_actions[1],
+                       self._merge(self.merged_actions, sources),
+                       check=_dataset_check(self.merged_actions[1], needs=("action",)),
+                       deps=tuple(f"strip_state_{e}" for e in self.play),
+                       before=lambda: _same_robot_type([r for _, r in sources], "claw_tabletop_play")))
+        s.append(Stage("pretrain_oracle", f"pretrain the oracle claw_act on the play's true actions ({p.pretrain_steps} steps)",
+                       self.oracle_pretrain_run,
+                       self._train(self.oracle_pretrain_run, self.merged_actions, p.pretrain_steps, p.act_batch_size,
+                                   [*self._act_policy("pretrain"), "--policy.pretrain_targets=actions",
+                                    "--policy.use_state=false"]),
+                       check=_ckpt_check(self.oracle_pretrain_run), deps=("merge_play_actions",)))
+        return s
+
     def paths(self) -> dict[str, str]:
         out = {"claw checkpoint": self.claw_run / CKPT, "claw_act pretrained": self.pretrain_run / CKPT}
         for task in self.cfg.tasks:
             out[f"claw_act fine-tuned ({task})"] = self.finetune_runs[task] / CKPT
             out[f"scratch ({task})"] = self.scratch_runs[task] / CKPT
+            if self.cfg.oracle:
+                out[f"oracle fine-tuned ({task})"] = self.oracle_runs[task] / CKPT
+        if self.cfg.oracle:
+            out["oracle pretrained"] = self.oracle_pretrain_run / CKPT
+            out["merged play dataset with actions (oracle)"] = self.merged_actions[1]
         for emb, (_, root) in self.play.items():
             out[f"play dataset ({emb})"] = root
         out["merged play dataset"] = self.merged[1]
@@ -271,13 +359,18 @@ def _same_robot_type(roots: list[Path], name: str) -> None:
             path.write_text(json.dumps(meta, indent=4))
 
 
-def _dataset_check(root: Path):
+def _dataset_check(root: Path, needs: tuple[str, ...] = (), without: tuple[str, ...] = ()):
     def check() -> None:
         info = root / "meta" / "info.json"
         if not info.is_file():
             raise FileNotFoundError(f"no LeRobotDataset at {root} (missing {info})")
-        if json.loads(info.read_text()).get("total_frames", 0) <= 0:
+        meta = json.loads(info.read_text())
+        if meta.get("total_frames", 0) <= 0:
             raise ValueError(f"the dataset at {root} has no frames")
+        features = meta.get("features", {})
+        missing, extra = [k for k in needs if k not in features], [k for k in without if k in features]
+        if missing or extra:
+            raise ValueError(f"the dataset at {root} lacks {missing} / still has {extra} (features: {sorted(features)})")
     return check
 
 
@@ -336,6 +429,7 @@ def run_demo(cfg: DemoConfig) -> dict:
         eval_infos={row: {t: d / "eval_info.json" for t, d in per.items()} for row, per in pipe.evals.items()},
         diagnostics_path=pipe.diagnostics,
         probe_path=pipe.probe_diagnostics if pipe.p.probe_play_episodes else None,
+        layout=pipe.p.layout,
         stages=[{"name": r.name, "title": r.title, "status": r.status, "wall_s": r.wall_s} for r in results],
         paths=pipe.paths(),
         total_wall_s=time.perf_counter() - start,
@@ -359,7 +453,7 @@ def _main(cfg: DemoConfig) -> None:
 
 def main() -> None:
     """Console script `claw-demo`; bare boolean flags (`--quick`) are accepted as `--quick=true`."""
-    sys.argv = [sys.argv[0], *expand_bare_flags(sys.argv[1:], ("quick", "dry_run", "verbose", "viz"))]
+    sys.argv = [sys.argv[0], *expand_bare_flags(sys.argv[1:], ("quick", "dry_run", "verbose", "viz", "oracle"))]
     _main()
 
 

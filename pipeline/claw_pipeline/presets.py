@@ -23,7 +23,7 @@ class Preset:
     play_episodes: int  # per embodiment (robot arm and the second "hand" embodiment)
     play_steps: int  # frames per play episode (10 Hz)
     demo_episodes: int  # teleoperated demos per task (the paper: 20)
-    eval_episodes: int  # lerobot-eval trials per task and policy (the paper: 10)
+    eval_episodes: int  # lerobot-eval trials per task and policy (the paper: 10; issue 11: >= 20)
     eval_batch_size: int
     eval_episode_length: int | None  # env steps per trial; None = the task's default (150/150/300)
     # CLAW world model + LAM.
@@ -45,6 +45,11 @@ class Preset:
     # Held-out UR5e play recorded *with* its actions, for claw-diagnose's action probe only (never
     # trained on); 0 = no probe stages, else at least 2 (the probe holds out the last quarter).
     probe_play_episodes: int = 16
+    # The family of initial layouts of the teleop demos and of every evaluation (claw_sim.tasks.LAYOUTS:
+    # `wide` or `table`). Play (training and held-out probe play) is always recorded on `wide`, the
+    # layouts the CLAW results were measured on. `table` because behaviour cloning from 20 demos
+    # generalises there and not on `wide` (bench/probe_bc_privileged.py).
+    layout: str = "table"
 
     def with_overrides(self, **kwargs) -> Preset:
         """A copy with the non-None keyword values replaced."""
@@ -101,13 +106,14 @@ PRESETS: dict[str, Preset] = {
         # Child start-up (imports) dominates these tiny stages; two at once use both cores.
         jobs=2,
         probe_play_episodes=2,
+        layout="table",
     ),
     "cpu": Preset(
         name="cpu",
         play_episodes=20,
         play_steps=100,
         demo_episodes=20,
-        eval_episodes=10,
+        eval_episodes=20,  # issue 11: >= 20 trials per cell
         eval_batch_size=5,
         eval_episode_length=None,
         # The small preset shrunk to 16x16 frames, two action tokens per sample and a short-run
@@ -131,13 +137,14 @@ PRESETS: dict[str, Preset] = {
         viz_sampling_steps=None,
         jobs=2,
         probe_play_episodes=16,
+        layout="table",
     ),
     "gpu": Preset(
         name="gpu",
         play_episodes=200,
         play_steps=200,
         demo_episodes=20,
-        eval_episodes=10,
+        eval_episodes=20,
         eval_batch_size=10,
         eval_episode_length=None,
         claw_steps=30000,
@@ -152,6 +159,7 @@ PRESETS: dict[str, Preset] = {
         viz_sampling_steps=None,
         device="cuda",
         probe_play_episodes=32,
+        layout="table",
     ),
 }
 

@@ -4,12 +4,20 @@ The progress score of a trial is the episode's sum of rewards as lerobot-eval re
 (`eval_info.json` → `per_task[*].metrics.sum_rewards`), because the `claw_ur5` env pays a reward of 1
 once for each stage reached (docs/sim.md): 0/1 for Push and Cover, 0–3 for Push-Cover. An
 `eval_info.json` that carries an explicit per-episode `progress` list takes precedence.
+
+Each row is compared with Scratch, task by task, by two two-sided tests of the difference of the mean
+progress: Welch's unequal-variance t-test (`welch_t_test`, the Student t tail from the regularised
+incomplete beta function) and a permutation test of the difference of means (`permutation_test`:
+exact over every relabelling when there are at most 20,000, else 10,000 random relabellings with a
+fixed seed). Both are written out here with `math` (scipy is not a dependency of the project).
 """
 
 from __future__ import annotations
 
+import itertools
 import json
 import math
+import random
 from pathlib import Path
 from typing import Any
 
@@ -20,7 +28,14 @@ PAPER_TABLE3 = {
     "scratch": {"push_duck": 0.5, "cover_duck": 0.4, "push_and_cover_duck": 0.4},
     "claw_act": {"push_duck": 0.6, "cover_duck": 0.7, "push_and_cover_duck": 1.7},
 }
-ROW_TITLES = {"scratch": "Scratch", "claw_act": "claw_act (CLAW-pretrained)"}
+ROW_TITLES = {"scratch": "Scratch", "claw_act": "claw_act (CLAW-pretrained)",
+              "oracle": "Oracle (pretrained on the play's true actions)"}
+WELCH = "Welch's t-test (unequal variances), two-sided"
+PERMUTATION_RESAMPLES = 10_000
+PERMUTATION_EXACT_LIMIT = 20_000
+PERMUTATION_SEED = 0
+PERMUTATION = (f"permutation test of the difference of means, two-sided (exact when there are at most "
+               f"{PERMUTATION_EXACT_LIMIT:,} relabellings, else {PERMUTATION_RESAMPLES:,} random ones, seed {PERMUTATION_SEED})")
 PROBE_KEYS = ("action_probe", "pixel_anchor", "leakage_probe")
 # Headline meters of the main claw-diagnose run, repeated beside the action probe.
 HEADLINE = ("delta_psnr", "latent_effective_rank", "leakage_psnr")
@@ -52,6 +67,118 @@ def summarise(scores: list[float]) -> dict[str, Any]:
     return {"mean": mean, "std": std, "sem": std / math.sqrt(n), "n": n, "scores": scores}
 
 
+def _betacf(a: float, b: float, x: float) -> float:
+    """Continued fraction of the incomplete beta function (modified Lentz; Numerical Recipes 6.4)."""
+    tiny, eps = 1e-300, 1e-15
+    qab, qap, qam = a + b, a + 1.0, a - 1.0
+    c, d = 1.0, 1.0 - qab * x / qap
+    d = 1.0 / (d if abs(d) > tiny else tiny)
+    h = d
+    for m in range(1, 10_000):
+        m2 = 2 * m
+        for aa in (m * (b - m) * x / ((qam + m2) * (a + m2)), -(a + m) * (qab + m) * x / ((a + m2) * (qap + m2))):
+            d = 1.0 + aa * d
+            d = 1.0 / (d if abs(d) > tiny else tiny)
+            c = 1.0 + aa / c
+            c = c if abs(c) > tiny else tiny
+            h *= d * c
+        if abs(d * c - 1.0) < eps:
+            break
+    return h
+
+
+def betainc(a: float, b: float, x: float) -> float:
+    """The regularised incomplete beta function I_x(a, b), for a, b > 0 and 0 <= x <= 1."""
+    if x <= 0.0:
+        return 0.0
+    if x >= 1.0:
+        return 1.0
+    log_front = math.lgamma(a + b) - math.lgamma(a) - math.lgamma(b) + a * math.log(x) + b * math.log1p(-x)
+    if x < (a + 1.0) / (a + b + 2.0):
+        return math.exp(log_front) * _betacf(a, b, x) / a
+    return 1.0 - math.exp(log_front) * _betacf(b, a, 1.0 - x) / b
+
+
+def student_t_two_sided_p(t: float, df: float) -> float:
+    """P(|T| >= |t|) for Student's t with `df` (real, > 0) degrees of freedom."""
+    if math.isinf(t):
+        return 0.0
+    return min(1.0, betainc(df / 2.0, 0.5, df / (df + t * t)))
+
+
+def welch_t_test(a: list[float], b: list[float]) -> dict[str, float | None]:
+    """Welch's two-sided t-test of mean(a) != mean(b): t, Welch-Satterthwaite df and p.
+
+    Both samples need n >= 2 (else everything is None). When both are constant the test has no
+    spread to work with: p = 1 if the means are equal, else 0 (t = ±inf, df None)."""
+    na, nb = len(a), len(b)
+    if na < 2 or nb < 2:
+        return {"t": None, "df": None, "p": None}
+    ma, mb = sum(a) / na, sum(b) / nb
+    va = sum((x - ma) ** 2 for x in a) / (na - 1)
+    vb = sum((x - mb) ** 2 for x in b) / (nb - 1)
+    sa, sb = va / na, vb / nb
+    if sa + sb == 0.0:
+        if ma == mb:
+            return {"t": 0.0, "df": None, "p": 1.0}
+        return {"t": math.copysign(math.inf, ma - mb), "df": None, "p": 0.0}
+    t = (ma - mb) / math.sqrt(sa + sb)
+    df = (sa + sb) ** 2 / (sa**2 / (na - 1) + sb**2 / (nb - 1))
+    return {"t": t, "df": df, "p": student_t_two_sided_p(t, df)}
+
+
+def permutation_test(a: list[float], b: list[float], resamples: int = PERMUTATION_RESAMPLES,
+                     seed: int = PERMUTATION_SEED, exact_limit: int = PERMUTATION_EXACT_LIMIT) -> dict[str, Any]:
+    """Two-sided permutation test of the difference of means: the share of relabellings of the pooled
+    scores into groups of len(a) and len(b) whose |mean difference| is at least the observed one.
+
+    Exact (every relabelling) when there are at most `exact_limit`; else `resamples` random ones from
+    `random.Random(seed)`, with p = (1 + hits) / (1 + resamples) so that it is never 0."""
+    na, nb = len(a), len(b)
+    if na == 0 or nb == 0:
+        return {"p": None, "method": None, "resamples": 0}
+    pooled = [float(x) for x in (*a, *b)]
+    total = sum(pooled)
+
+    def diff(sum_a: float) -> float:
+        return abs(sum_a / na - (total - sum_a) / nb)
+
+    observed = diff(float(sum(a)))
+    tol = 1e-9 * max(1.0, observed)  # float sums of the same scores in another order
+    n_relabel = math.comb(na + nb, na)
+    if n_relabel <= exact_limit:
+        hits = sum(diff(sum(pooled[i] for i in idx)) >= observed - tol
+                   for idx in itertools.combinations(range(na + nb), na))
+        return {"p": hits / n_relabel, "method": "exact", "resamples": n_relabel}
+    rng = random.Random(seed)
+    hits = 0
+    for _ in range(resamples):
+        rng.shuffle(pooled)
+        hits += diff(sum(pooled[:na])) >= observed - tol
+    return {"p": (1 + hits) / (1 + resamples), "method": "monte_carlo", "resamples": resamples}
+
+
+def compare_to_scratch(table: dict[str, dict[str, dict[str, Any]]]) -> dict[str, dict[str, dict[str, Any]]]:
+    """`{row: {task: {welch: {t, df, p}, permutation: {p, method, resamples}, mean_difference}}}` of every
+    row but Scratch against Scratch, on the tasks both have."""
+    if "scratch" not in table:
+        return {}
+    base = table["scratch"]
+    out: dict[str, dict[str, dict[str, Any]]] = {}
+    for row, per_task in table.items():
+        if row == "scratch":
+            continue
+        out[row] = {}
+        for task, cell in per_task.items():
+            if task not in base:
+                continue
+            ref = base[task]["scores"]
+            out[row][task] = {"mean_difference": cell["mean"] - base[task]["mean"],
+                              "welch": welch_t_test(cell["scores"], ref),
+                              "permutation": permutation_test(cell["scores"], ref)}
+    return out
+
+
 def flatten_numbers(obj: Any, prefix: str = "") -> dict[str, float]:
     """`{"a": {"b": 1.0}}` → `{"a.b": 1.0}`; keeps only finite numbers (diagnostics JSON may nest)."""
     out: dict[str, float] = {}
@@ -75,6 +202,7 @@ def build_report(
     stages: list[dict[str, Any]],
     paths: dict[str, str],
     total_wall_s: float,
+    layout: str | None = None,
 ) -> dict[str, Any]:
     """The report as a JSON-able dict. `eval_infos[row][task]` is an eval_info.json path; `probe_path` is
     the claw-diagnose JSON of held-out play with actions (its `action_probe`, `pixel_anchor`,
@@ -94,7 +222,10 @@ def build_report(
     return {
         "preset": preset,
         "tasks": tasks,
+        "layout": layout,
         "table3": table,
+        "vs_scratch": compare_to_scratch(table),
+        "tests": {"welch": WELCH, "permutation": PERMUTATION},
         "paper_table3": PAPER_TABLE3,
         "score": "progress score per trial = stages reached in the episode (sum of the env's stage rewards; Push, Cover 0-1; Push-Cover 0-3)",
         "diagnostics": diagnostics,
@@ -111,6 +242,43 @@ def _cell(s: dict[str, Any]) -> str:
 
 def _num(v: float | None, signed: bool = True) -> str:
     return "–" if v is None else (f"{v:+.3f}" if signed else f"{v:.3f}")
+
+
+def _p(v: float | None) -> str:
+    if v is None:
+        return "–"
+    return f"{v:.3g}" if v >= 1e-3 else f"{v:.1e}"
+
+
+def render_comparisons(report: dict[str, Any]) -> list[str]:
+    """p-values of every row against Scratch, then every trial's score."""
+    tasks, lines = report["tasks"], []
+    comparisons = report.get("vs_scratch") or {}
+    if comparisons:
+        lines += ["### Against Scratch", "",
+                  f"Per cell: difference of the means; p of {report['tests']['welch']} (t, df); "
+                  f"p of a {report['tests']['permutation']}.", "",
+                  "| Method | " + " | ".join(TASK_TITLES.get(t, t) for t in tasks) + " |",
+                  "| --- |" + " --- |" * len(tasks)]
+        for row, per_task in comparisons.items():
+            cells = []
+            for t in tasks:
+                c = per_task.get(t)
+                if c is None:
+                    cells.append("–")
+                    continue
+                w, perm = c["welch"], c["permutation"]
+                detail = "" if w["t"] is None or w["df"] is None else f" (t {w['t']:+.2f}, df {w['df']:.1f})"
+                cells.append(f"{c['mean_difference']:+.2f}; Welch p {_p(w['p'])}{detail}; permutation p {_p(perm['p'])}")
+            lines.append(f"| {ROW_TITLES.get(row, row)} | " + " | ".join(cells) + " |")
+        lines.append("")
+    lines += ["### Per-trial scores", "", "| Method | task | scores (lerobot-eval's episode order) |", "| --- | --- | --- |"]
+    for row, per_task in report["table3"].items():
+        for t in tasks:
+            if t in per_task:
+                scores = " ".join(f"{x:g}" for x in per_task[t]["scores"])
+                lines.append(f"| {ROW_TITLES.get(row, row)} | {TASK_TITLES.get(t, t)} | {scores} |")
+    return lines + [""]
 
 
 def render_probe(report: dict[str, Any]) -> list[str]:
@@ -150,6 +318,9 @@ def render_markdown(report: dict[str, Any]) -> str:
     tasks = report["tasks"]
     lines = [f"# claw-demo report (preset `{report['preset']}`)", ""]
     lines += ["## Table 3 layout: progress score, mean ± std over trials", ""]
+    if report.get("layout"):
+        lines += [f"Teleop demos and every evaluation on the `{report['layout']}` layouts of the simulator; "
+                  "play (training and held-out probe play) on `wide`.", ""]
     lines.append("| Method | " + " | ".join(TASK_TITLES.get(t, t) for t in tasks) + " |")
     lines.append("| --- |" + " --- |" * len(tasks))
     for row, per_task in report["table3"].items():
@@ -160,6 +331,7 @@ def render_markdown(report: dict[str, Any]) -> str:
         cells = [f"{paper[row][t]:.1f}" for t in tasks]
         lines.append(f"| paper (real UR5): {ROW_TITLES[row]} | " + " | ".join(cells) + " |")
     lines += ["", f"Score: {report['score']}.", ""]
+    lines += render_comparisons(report)
     lines += ["## CLAW diagnostics (claw-diagnose)", ""]
     if report["diagnostics"]:
         lines += ["| metric | value |", "| --- | --- |"]

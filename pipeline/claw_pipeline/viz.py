@@ -16,6 +16,7 @@ claw-viz --view=transfer --dataset.repo_id=local/play --dataset.root=DIR --claw_
 claw-viz --view=retrieval --dataset.repo_id=local/play_latent --dataset.root=DIR --top_k=5 --num_queries=3
 # 5. a policy rollout in the claw_ur5 simulator with its predicted actions
 claw-viz --view=policy --policy_path=outputs/claw-demo/train/claw_act_push_duck/checkpoints/last/pretrained_model --task=push_duck
+#    (--layout=table: the layouts claw-demo's demos and evaluations use; default wide)
 ```
 Open a recording with `rerun FILE.rrd`.
 """
@@ -48,6 +49,8 @@ class VizConfig:
     # Policy checkpoint for the policy view (e.g. a fine-tuned claw_act) and the simulator task.
     policy_path: str | None = None
     task: str = "push_duck"
+    # Policy view: the family of initial layouts of the simulator (wide | table; claw_sim.tasks.LAYOUTS).
+    layout: str = "wide"
     # Episode shown by episode / imagination, the source episode of transfer, the first retrieval query.
     episode: int = 0
     # Transfer: the episode whose first frame receives the source latents.
@@ -146,7 +149,8 @@ def write_views(cfg: VizConfig) -> Path:
         elif view == "policy":
             from claw_pipeline.views.policy import log_policy, run_policy_episode
 
-            episode = run_policy_episode(cfg.policy_path, cfg.task, cfg.device, cfg.seed, cfg.max_steps)
+            episode = run_policy_episode(cfg.policy_path, cfg.task, cfg.device, cfg.seed, cfg.max_steps,
+                                         layout=cfg.layout)
             tabs.append(log_policy(rec, episode, cfg.task, cfg.policy_path))
     rec.send_blueprint(rrb.Blueprint(rrb.Tabs(*tabs) if len(tabs) > 1 else tabs[0], collapse_panels=False))
     rec.flush()

@@ -16,8 +16,9 @@ from claw_pipeline.views.common import to_uint8_hwc
 
 
 def run_policy_episode(policy_path: str | Path, task: str, device: str = "cpu", seed: int = 0,
-                       max_steps: int | None = None, env_type: str = "claw_ur5") -> dict:
-    """One rollout; returns frames (T+1, H, W, 3) uint8, actions (T, A), rewards (T,), success, camera key."""
+                       max_steps: int | None = None, env_type: str = "claw_ur5", layout: str | None = None) -> dict:
+    """One rollout; returns frames (T+1, H, W, 3) uint8, actions (T, A), rewards (T,), success, camera key.
+    `layout` (claw_ur5's wide | table) is passed to the env config; None keeps the env's default."""
     import lerobot_policy_claw  # noqa: F401  (registers claw_act and claw_ur5)
     import torch
     from lerobot.configs.policies import PreTrainedConfig
@@ -25,7 +26,7 @@ def run_policy_episode(policy_path: str | Path, task: str, device: str = "cpu", 
     from lerobot.policies.factory import make_policy, make_pre_post_processors
     from lerobot.scripts.lerobot_eval import rollout
 
-    env_kwargs = {"task": task}
+    env_kwargs = {"task": task, **({"layout": layout} if layout is not None else {})}
     env_cfg = make_env_config(env_type, **env_kwargs)
     if max_steps is not None and hasattr(env_cfg, "episode_length"):
         env_cfg.episode_length = max_steps
