@@ -29,7 +29,8 @@ def test_claw_diagnose_writes_every_meter(tmp_path_factory, tmp_path, block_worl
     out = tmp_path / "meters" / "claw.json"
     proc = claw_cli(
         ["claw-diagnose", f"--policy.path={model_dir}", f"--dataset.repo_id={repo_id}", f"--dataset.root={root}",
-         "--dataset.video_backend=pyav", "--num_samples=6", "--num_steps=3", "--batch_size=4", f"--output={out}"],
+         "--dataset.video_backend=pyav", "--num_samples=6", "--num_steps=3", "--batch_size=4", f"--output={out}",
+         "--policy.sampler=dpmpp_2m"],
         timeout=600,
     )  # fmt: skip
     result = json.loads(out.read_text())
@@ -44,6 +45,7 @@ def test_claw_diagnose_writes_every_meter(tmp_path_factory, tmp_path, block_worl
     # Consecutive block-world frames differ only by the moving block: copying o_i is a strong baseline.
     assert result["psnr_copy_first"] > 15.0
     assert (result["num_samples"], result["num_steps"], result["train_step"]) == (6, 3, 4)
+    assert result["sampler"] == "dpmpp_2m" and "3 dpmpp_2m ODE steps" in proc.stdout  # the flag reached it
     assert result["image_key"] == "observation.images.front"
     # No action column: no probe keys, and a note that says why.
     assert not set(PROBE_KEYS) & set(result)
@@ -52,7 +54,7 @@ def test_claw_diagnose_writes_every_meter(tmp_path_factory, tmp_path, block_worl
     # The library call behind the CLI gives the same figures (fixed seed: deterministic meters).
     cfg = DiagnoseConfig(
         dataset=DatasetConfig(repo_id=repo_id, root=str(root), video_backend="pyav"),
-        policy=PreTrainedConfig.from_pretrained(model_dir),
+        policy=PreTrainedConfig.from_pretrained(model_dir, cli_overrides=["--sampler=dpmpp_2m"]),
         num_samples=6,
         num_steps=3,
         batch_size=4,

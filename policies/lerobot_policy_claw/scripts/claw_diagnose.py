@@ -12,9 +12,10 @@ Examples:
 
 The JSON holds every key of `diagnostics.SAMPLING_METERS` and `diagnostics.LATENT_METERS` plus the
 run description (`checkpoint`, `dataset`, `image_key`, `num_samples`, `num_steps`, `train_step`,
-`adversarial_delta`). On a dataset with an `action` column it also holds the action probe
-(`action_probe`, `pixel_anchor`, and `leakage_probe` when there is an `observation.state`; see
-`action_probe.py`), otherwise `action_probe_note` says why not; docs/claw.md explains each figure.
+`adversarial_delta`, `sampler`: `--policy.sampler=dpmpp_2m` picks the ODE solver). On a dataset
+with an `action` column it also holds the action probe (`action_probe`, `pixel_anchor`, and
+`leakage_probe` when there is an `observation.state`; see `action_probe.py`), otherwise
+`action_probe_note` says why not; docs/claw.md explains each figure.
 """
 
 # No `from __future__ import annotations`: parser.wrap() reads the real annotation of the config argument.
@@ -171,6 +172,7 @@ def diagnose(cfg: DiagnoseConfig) -> dict[str, Any]:
         "image_key": key,
         "num_samples": len(starts),
         "num_steps": num_steps,
+        "sampler": policy.config.sampler,
         "train_step": int(policy.train_step),
         "adversarial_delta": policy.adversarial_delta,
     }
@@ -179,7 +181,7 @@ def diagnose(cfg: DiagnoseConfig) -> dict[str, Any]:
 def format_report(result: dict[str, Any]) -> str:
     """The figures as aligned `name  value` lines, meters first."""
     lines = [
-        f"claw-diagnose  {result['checkpoint']}  on  {result['dataset']}  ({result['num_samples']} clips, {result['num_steps']} ODE steps)"
+        f"claw-diagnose  {result['checkpoint']}  on  {result['dataset']}  ({result['num_samples']} clips, {result['num_steps']} {result.get('sampler', 'euler')} ODE steps)"
     ]
     for name in (*SAMPLING_METERS, *LATENT_METERS):
         unit = " dB" if "psnr" in name else ""
