@@ -142,9 +142,12 @@ class Pipeline:
 
     # --- command builders -------------------------------------------------------------------------
     def _train(self, out: Path, dataset: tuple[str, Path], steps: int, batch: int, policy: list[str]) -> list[str]:
+        # No --dataset.video_backend: LeRobot's default decoder (torchcodec when its FFmpeg libraries
+        # load, as after .ci/bootstrap; else pyav) decodes these videos in half pyav's time, which is
+        # a third to a half of a CPU ACT step (docs/claw_act.md).
         return [
             cli("lerobot-train"), *policy,
-            f"--dataset.repo_id={dataset[0]}", f"--dataset.root={dataset[1]}", "--dataset.video_backend=pyav",
+            f"--dataset.repo_id={dataset[0]}", f"--dataset.root={dataset[1]}",
             f"--output_dir={out}", f"--steps={steps}", f"--batch_size={batch}", f"--save_freq={steps}",
             f"--log_freq={max(1, min(50, steps // 10))}", "--num_workers=0", f"--seed={self.cfg.seed}",
             f"--policy.device={self.p.device}", "--policy.push_to_hub=false", "--wandb.enable=false",

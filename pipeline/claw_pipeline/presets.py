@@ -128,11 +128,14 @@ PRESETS: dict[str, Preset] = {
                    "--policy.wm_dim=64", "--policy.wm_depth=2", "--policy.num_action_tokens=2",
                    "--policy.optimizer_lr=2e-3", "--policy.optimizer_betas=[0.9,0.99]",
                    "--policy.num_sampling_steps=20", *_LATENT_ACTION_RECIPE),
-        pretrain_steps=300,
-        finetune_steps=300,
-        scratch_steps=300,
+        # docs/claw_act.md, "What made scratch learn": on the table layouts the tiny ACT cut after
+        # ResNet layer2 (an 8x8 map, 814 K parameters) learns Push and Push-and-Cover from 20 demos in
+        # 2000 steps (0.70 / 0.60 on held-out seeds); 300 steps of the layer4 ACT learned nothing.
+        pretrain_steps=1000,
+        finetune_steps=2000,
+        scratch_steps=2000,
         act_batch_size=16,
-        act_args=_TINY_ACT,
+        act_args=(*_TINY_ACT, "--policy.backbone_layer=layer2"),
         viz_horizon=8,
         viz_sampling_steps=None,
         jobs=2,
