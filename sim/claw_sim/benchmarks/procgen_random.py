@@ -83,7 +83,8 @@ class ProcgenRecorder:
             if first[0]:  # the game ended (done) and auto-reset: the new level's first frame is not ours
                 done = True
                 break
-        env.close() if hasattr(env, "close") else None
+        if hasattr(env, "close"):
+            env.close()
         return {"task": f"play {self.game}", "steps": steps, "return": ret, "done": done}
 
     def close(self) -> None:
