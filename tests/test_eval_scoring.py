@@ -7,10 +7,16 @@ machinery `lerobot-eval` uses (`make_env` for `--env.type=claw_ur5`, its env pro
 `eval_policy_all` → `rollout`, two episodes in one vector env). The episode length is set so that
 one seed ends early (every stage reached) and the other runs to the limit with part of the stages:
 its per-episode sum must stop at the limit, and the early one's must not count the steps its
-sub-env is still stepped while the other runs (docs/sim.md: rewards are masked after `done`).
+sub-env is still stepped while the other runs (docs/sim.md: rewards are masked after `done`). The
+replay plays each seed's *whole* successful sequence, so a limit that did not reach the env (the
+slow seed would then finish) shows as a wrong score. The claw-demo report then reads the same
+`eval_info.json` (`read_progress_scores`): it must give these sums, not `max_rewards` or `successes`
+(which differ from them on Push-and-Cover).
 """
 
 from __future__ import annotations
+
+import json
 
 import gymnasium as gym
 import lerobot_policy_claw  # noqa: F401  (registers claw_ur5, as the CLIs do)
@@ -79,7 +85,7 @@ class ReplayPolicy(PreTrainedPolicy):
 
 @pytest.mark.slow
 @pytest.mark.parametrize("task", ["push_duck", "push_and_cover_duck"])
-def test_lerobot_eval_scores_what_gym_make_scores(task):
+def test_lerobot_eval_scores_what_gym_make_scores(task, tmp_path):
     from claw_sim.env_config import ClawUR5EnvConfig
     from claw_sim.tasks import TASKS
     from lerobot.envs.factory import make_env, make_env_pre_post_processors
@@ -97,11 +103,12 @@ def test_lerobot_eval_scores_what_gym_make_scores(task):
     expected = [sum(t["rewards"]) for t in reference]
     max_score = len(TASKS[task].stages)
     assert expected[fast] == max_score and expected[slow] < max_score
+    assert all(np.array_equal(a, b) for a, b in zip(full[slow]["actions"], reference[slow]["actions"]))
 
     env_cfg = ClawUR5EnvConfig(task=task, episode_length=limit)
     envs = make_env(env_cfg, n_envs=2, use_async_envs=False)
     env_pre, env_post = make_env_pre_post_processors(env_cfg=env_cfg, policy_cfg=None)
-    policy = ReplayPolicy([t["actions"] for t in reference])
+    policy = ReplayPolicy([t["actions"] for t in full])  # past the limit for the slow seed
     try:
         with torch.no_grad():
             info = eval_policy_all(
@@ -117,3 +124,10 @@ def test_lerobot_eval_scores_what_gym_make_scores(task):
     assert overall["n_episodes"] == 2
     assert overall["avg_sum_reward"] == sum(expected) / 2
     assert overall["pc_success"] == 100.0 * sum(metrics["successes"]) / 2 == 50.0  # one of the two finished
+
+    # The report's reading of lerobot-eval's eval_info.json (written as lerobot-eval writes it).
+    from claw_pipeline.report import read_progress_scores, summarise
+
+    (tmp_path / "eval_info.json").write_text(json.dumps(info, indent=2))
+    scores = read_progress_scores(tmp_path / "eval_info.json")
+    assert scores == expected and summarise(scores)["mean"] == overall["avg_sum_reward"], (scores, metrics)
