@@ -4,11 +4,15 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
+import signal
+import subprocess
+import time
 from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import run_cli
+from conftest import cli, run_cli
 from ssv2_fixtures import (
     clip_frames,
     expected_class,
@@ -154,6 +158,14 @@ def test_kill_at_any_stage_then_resume_gives_the_clean_result(ssv2_input, clean_
     proc = convert(*ssv2_input, root, env={"CLAW_CONVERT_DEBUG_KILL": "before_report"}, check=False)
     assert proc.returncode == -9 and root.exists()
     assert not (root / "meta" / "claw_conversion_report.json").exists()
+    #    A shard in this state is not merged (docs: "refuses to start when a shard is unfinished").
+    proc = run_cli(["claw-convert-ssv2", f"--merge_from={root}", "--repo_id=local/ssv2",
+                    f"--root={tmp_path / 'merged'}"], check=False)  # fmt: skip
+    assert proc.returncode == 2 and not (tmp_path / "merged").exists()
+    assert (
+        f"{root}: no finished conversion report ({root / 'meta' / 'claw_conversion_report.json'}); "
+        "rerun that shard's command until it completes"
+    ) in proc.stderr
     # 4) A plain rerun finishes.
     convert(*ssv2_input, root)
     resumed = read_episodes(root, "local/ssv2")
@@ -180,24 +192,54 @@ def test_a_worker_killed_inside_the_pool_is_reported_and_the_rerun_resumes(ssv2_
         np.testing.assert_array_equal(a["frames"], b["frames"])
 
 
-def test_shards_then_merge_equal_the_single_machine_run(ssv2_input, clean_episodes, tmp_path):
+@pytest.fixture(scope="module")
+def ssv2_shards(ssv2_input, tmp_path_factory) -> Path:
+    """`<dir>/shard_0`, `<dir>/shard_1`: the two shards of the single-machine run."""
+    shards = tmp_path_factory.mktemp("ssv2_shards")
     # (the pool path, --num_workers=2, is covered by the worker-kill test and its rerun)
-    convert(*ssv2_input, tmp_path / "shard_0", "--shard_index=0", "--num_shards=2")
-    convert(*ssv2_input, tmp_path / "shard_1", "--shard_index=1", "--num_shards=2")
+    convert(*ssv2_input, shards / "shard_0", "--shard_index=0", "--num_shards=2")
+    convert(*ssv2_input, shards / "shard_1", "--shard_index=1", "--num_shards=2")
+    return shards
+
+
+def kill_when(args: list[str], ready, log: Path, timeout: float = 600) -> None:
+    """Starts the console script `args` (output to `log`) and SIGKILLs it as soon as `ready()` holds."""
+    with open(log, "w") as out:
+        proc = subprocess.Popen([cli(args[0]), *args[1:]], stdout=out, stderr=subprocess.STDOUT)
+        deadline = time.monotonic() + timeout
+        while not ready():
+            assert proc.poll() is None, f"{args[0]} ended before the kill point\n{log.read_text()[-4000:]}"
+            assert time.monotonic() < deadline, f"{args[0]} never reached the kill point"
+            time.sleep(0.01)
+        proc.send_signal(signal.SIGKILL)
+        assert proc.wait(timeout=60) == -signal.SIGKILL
+
+
+def test_shards_then_a_killed_and_rerun_merge_equal_the_single_machine_run(
+    ssv2_shards, clean_episodes, tmp_path
+):
     shard_reports = [
-        json.loads((tmp_path / f"shard_{i}" / "meta" / "claw_conversion_report.json").read_text())
+        json.loads((ssv2_shards / f"shard_{i}" / "meta" / "claw_conversion_report.json").read_text())
         for i in (0, 1)
     ]
     assert all(r["counts"]["converted"] > 0 for r in shard_reports)
     merged = tmp_path / "merged"
-    merge_flags = [f"--merge_from={tmp_path}/shard_*", "--repo_id=local/ssv2", f"--root={merged}"]
+    merge_flags = [f"--merge_from={ssv2_shards}/shard_*", "--repo_id=local/ssv2", f"--root={merged}"]
     # A missing shard is refused before anything is written.
     proc = run_cli(
-        ["claw-convert-ssv2", f"--merge_from={tmp_path}/shard_1", "--repo_id=local/ssv2", f"--root={merged}"],
+        ["claw-convert-ssv2", f"--merge_from={ssv2_shards}/shard_1", "--repo_id=local/ssv2",
+         f"--root={merged}"],
         check=False,
     )
-    assert proc.returncode == 2 and "missing [0]" in proc.stderr and not merged.exists()
+    assert proc.returncode == 2 and not merged.exists()
+    assert "shards [1] given, expected 0..1 once each (missing [0])" in proc.stderr
+    # A real SIGKILL in the middle of the merge (LeRobot's aggregate has created the dataset folder)...
+    kill_when(["claw-convert-ssv2", *merge_flags], merged.exists, log=tmp_path / "killed_merge.log")
+    assert merged.exists() and not (merged / "meta" / "claw_conversion_report.json").exists()
+    assert '"merge_started"' in (tmp_path / "merged.parts" / "journal.jsonl").read_text()
+    # ... then the same command deletes the torn dataset and merges again.
     run_cli(["claw-convert-ssv2", *merge_flags], timeout=900)
+    assert not (tmp_path / "merged.parts").exists()
     episodes = read_episodes(merged, "local/ssv2")
     assert [ep["key"] for ep in episodes] == [ep["key"] for ep in clean_episodes]
     for a, b in zip(episodes, clean_episodes, strict=True):
@@ -205,6 +247,71 @@ def test_shards_then_merge_equal_the_single_machine_run(ssv2_input, clean_episod
     report = json.loads((merged / "meta" / "claw_conversion_report.json").read_text())
     assert report["counts"]["converted"] == len(CONVERTED) and report["counts"]["skipped"] == 11
     assert [e["episode_index"] for e in report["episodes"]] == list(range(len(CONVERTED)))
+
+
+def test_the_merge_refuses_a_duplicated_shard_and_a_shard_with_other_settings(
+    ssv2_input, ssv2_shards, tmp_path
+):
+    from claw_dataset_tools.conversion import ConversionError
+    from claw_dataset_tools.convert_ssv2 import ConvertSSv2Config, convert_ssv2
+
+    shard_0, shard_1 = ssv2_shards / "shard_0", ssv2_shards / "shard_1"
+    merged = tmp_path / "merged"
+    copy_of_0 = shutil.copytree(shard_0, tmp_path / "copy_of_shard_0")  # e.g. copied twice by mistake
+    # Shard 1 of the same conversion, but at another size.
+    other_size = tmp_path / "shard_1_at_32"
+    convert(*ssv2_input, other_size, "--shard_index=1", "--num_shards=2", "--resize=32")
+    cases = [
+        (f"{shard_0},{copy_of_0},{shard_1}", "shards [0, 0, 1] given, expected 0..1 once each (missing [])"),
+        (f"{shard_0},{other_size}", f"{other_size}: made with other settings (size: [48, 64] -> [32, 32])"),
+    ]
+    for merge_from, message in cases:
+        cfg = ConvertSSv2Config(merge_from=merge_from, repo_id="local/ssv2", root=merged)
+        with pytest.raises(ConversionError) as err:
+            convert_ssv2(cfg)
+        assert str(err.value) == message
+        assert not merged.exists() and not (tmp_path / "merged.parts").exists()  # refused before writing
+
+
+def test_an_unfinished_run_refuses_other_settings_and_changed_clips(tmp_path):
+    from claw_dataset_tools.conversion import ConversionError
+    from claw_dataset_tools.convert_ssv2 import ConvertSSv2Config, convert_ssv2
+
+    videos, labels = make_ssv2(tmp_path / "input", train_ids=[1, 2, 3, 4, 5])
+    root, work = tmp_path / "ds", tmp_path / "ds.parts"
+    proc = convert(videos, labels, root, env={"CLAW_CONVERT_DEBUG_KILL": "after_episodes=3"}, check=False)
+    assert proc.returncode == -9 and not root.exists()
+
+    def state() -> tuple:
+        return (work / "journal.jsonl").read_bytes(), sorted(p.name for p in (work / "parts").iterdir())
+
+    before = state()
+    assert len(before[1]) == 2  # part 0 journaled, part 1 half-written
+    # Other flags: refused with the difference, and the work folder is left as it was.
+    proc = convert(videos, labels, root, "--resize=32", check=False)
+    assert proc.returncode == 2, proc.stderr[-2000:]
+    assert (
+        f"{work} holds an unfinished conversion made with other settings (size: [48, 64] -> [32, 32]); "
+        f"rerun with the same flags, or delete {work} to start over"
+    ) in proc.stderr
+    assert state() == before and not root.exists()
+    # Input clips that changed: one label file entry dropped (its video stays: a missing_label skip,
+    # so still 5 items), or one relabelled.
+    train = labels / "something-something-v2-train.json"
+    entries = json.loads(train.read_text())
+    cfg = ConvertSSv2Config(
+        videos_dir=videos, labels_dir=labels, repo_id="local/ssv2", root=root, clips_per_part=2
+    )
+    relabelled = [*entries[:-1], {**entries[-1], "label": "new"}]
+    for changed in (entries[:-1], relabelled):
+        train.write_text(json.dumps(changed))
+        with pytest.raises(ConversionError) as err:
+            convert_ssv2(cfg)
+        assert str(err.value) == (
+            f"the input clips changed since the conversion in {work} started (5 -> 5 clips); "
+            f"restore them, or delete {work} to start over"
+        )
+        assert state() == before and not root.exists()
 
 
 def test_unknown_json_shape_is_a_clear_error_naming_the_file(tmp_path):
