@@ -532,10 +532,17 @@ def test_a_work_dir_from_another_run_is_refused(
     saved = sorted(p.name for p in (work / "latents").iterdir())
     manifest = (work / "manifest.json").read_bytes()
     other_stride = save_tiny_claw(tmp_path / "stride3", stride=3)
+    from lerobot_policy_claw.modeling_claw import ClawPolicy
+
+    retrained = ClawPolicy.from_pretrained(claw_ckpt)  # the same config, other weights
+    with torch.no_grad():
+        next(retrained.parameters()).add_(0.01)
+    retrained.save_pretrained(tmp_path / "retrained")
     repo_id, root = block_world_with_actions
     cases = [
         ({"window": 12}, "['window']"),
         ({"policy_path": str(other_stride)}, "['frame_stride']"),
+        ({"policy_path": str(tmp_path / "retrained")}, "['sha256']"),
         ({"repo_id": repo_id, "root": root}, "['dataset_root']"),
     ]
     for overrides, differs in cases:
