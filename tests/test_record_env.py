@@ -1,6 +1,8 @@
 """claw-record-env: each benchmark writes a valid LeRobotDataset (a few frames each), modes, resume, errors."""
 
 import json
+import shutil
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -96,6 +98,35 @@ def test_interrupted_recording_resumes_without_duplicates(tmp_path, monkeypatch)
     assert ds.num_episodes == 3 and len(ds) == sum(ep["steps"] for ep in summary["episodes"])
     assert not parts.exists()
     assert rec.record(cfg)["episodes"] == summary["episodes"] and calls == [0, 1, 2, 2], "complete: a no-op"
+
+
+def test_kill_while_deleting_the_parts_is_finished_by_the_rerun(tmp_path, monkeypatch):
+    """Killed after the aggregation and its record, while the parts were deleted (part 0 already
+    gone): the rerun only finishes deleting them and keeps the complete dataset."""
+    cfg = rec.RecordEnvConfig(
+        env="procgen_climber", episodes=2, part_size=1, max_steps=4, repo_id="local/c", root=tmp_path / "ds"
+    )
+    parts = tmp_path / "ds.parts"
+    with monkeypatch.context() as patch:
+        rmtree = shutil.rmtree
+
+        def killed_while_deleting(path, *args, **kwargs):
+            if Path(path) == parts:
+                rmtree(parts / "part-0000")
+                raise KeyboardInterrupt
+            return rmtree(path, *args, **kwargs)
+
+        patch.setattr(shutil, "rmtree", killed_while_deleting)
+        with pytest.raises(KeyboardInterrupt):
+            rec.record(cfg)
+    assert (tmp_path / "ds" / "meta" / "claw_record_env.json").exists() and (parts / "part-0001").exists()
+
+    monkeypatch.setattr(rec, "make_recorder", lambda *a, **kw: pytest.fail("nothing is recorded again"))
+    summary = rec.record(cfg)
+    assert not parts.exists()
+    assert [ep["seed"] for ep in summary["episodes"]] == [0, 1]
+    ds = _load(tmp_path / "ds", "local/c")
+    assert ds.num_episodes == 2 and len(ds) == sum(ep["steps"] for ep in summary["episodes"])
 
 
 def test_bad_env_name_is_a_clear_error(tmp_path, monkeypatch, capsys):

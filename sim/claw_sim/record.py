@@ -16,12 +16,12 @@ listed). Every kept episode's seed is in `<root>/meta/claw_sim_record.json`, so 
 Resuming: episodes are written in part datasets of `--part_size` episodes under `<root>.parts/`,
 each finalized before the next starts; a rerun of the same command keeps the finished parts, drops
 an unfinished one and goes on from its first seed. When all episodes are in, the parts are
-aggregated into `<root>` with LeRobot's `aggregate_datasets` and deleted.
+aggregated into `<root>` with LeRobot's `aggregate_datasets` and deleted. The scheme lives in
+`claw_sim.resumable`, shared with `claw-record-env`.
 """
 
 # No `from __future__ import annotations`: lerobot.configs.parser reads the real annotation of `_main`.
 
-import json
 import logging
 import shutil
 import sys
@@ -32,6 +32,7 @@ import numpy as np
 from lerobot.configs import parser
 from tqdm import tqdm
 
+from claw_sim import resumable
 from claw_sim.tasks import LAYOUTS, TASKS
 
 CAMERA_KEY = "observation.images.front"
@@ -99,22 +100,6 @@ def robot_type(cfg: RecordConfig) -> str:
     return cfg.embodiment if cfg.mode == "demo" else "claw_sim_play"
 
 
-def _parts_dir(root: Path) -> Path:
-    return root.with_name(root.name + ".parts")
-
-
-def _finished_parts(parts: Path) -> list[tuple[Path, dict]]:
-    done = []
-    for part in sorted(parts.glob("part-*")):
-        if part.name.endswith(".tmp"):
-            shutil.rmtree(part)  # an interrupted part: redone from its first seed
-            continue
-        record = part / MARKER
-        if record.exists():
-            done.append((part, json.loads(record.read_text())))
-    return done
-
-
 def _record_episode(env, cfg: RecordConfig, seed: int) -> tuple[dict, list[dict]]:
     from claw_sim.teleop import run_episode, run_play
 
@@ -139,30 +124,15 @@ def _record_episode(env, cfg: RecordConfig, seed: int) -> tuple[dict, list[dict]
 def record(cfg: RecordConfig) -> dict:
     """Records (or resumes) the dataset `cfg` describes; returns the summary written to the marker file."""
     cfg.validate()
-    from lerobot.datasets.aggregate import aggregate_datasets
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
     from claw_sim.env import ClawTabletopEnv
 
     root = Path(cfg.root)
-    parts = _parts_dir(root)
-    if (root / "meta" / MARKER).exists():
-        # The record is written after the aggregation: the dataset is complete. Parts left beside it
-        # were being deleted when the process died (some may be gone already); finish that.
-        if parts.exists():
-            shutil.rmtree(parts)
-        summary = json.loads((root / "meta" / MARKER).read_text())
-        if len(summary["episodes"]) >= cfg.episodes:
-            print(f"{root} is complete ({len(summary['episodes'])} episodes); nothing to do")
-            return summary
-        raise ValueError(f"{root} already holds {len(summary['episodes'])} episodes; record more into a new --root")
-    if root.exists() and not parts.exists():
-        raise FileExistsError(f"--root={root} exists and was not written by claw-sim-record; pick a new folder")
-    if root.exists():
-        shutil.rmtree(root)  # an interrupted aggregation of our own parts: redo it
-    parts.mkdir(parents=True, exist_ok=True)
-
-    finished = _finished_parts(parts)
+    summary = resumable.complete_summary(root, MARKER, cfg.episodes, "claw-sim-record")
+    if summary is not None:
+        return summary
+    parts, finished = resumable.start(root, MARKER)
     episodes = [ep for _, rec in finished for ep in rec["episodes"]]
     skipped = [s for _, rec in finished for s in rec["skipped_seeds"]]
     next_seed = max([rec["next_seed"] for _, rec in finished], default=cfg.seed)
@@ -179,7 +149,7 @@ def record(cfg: RecordConfig) -> dict:
                     "raise --max_attempts or pass --keep_failed=true"
                 )
             index = len(finished)
-            tmp = parts / f"part-{index:04d}.tmp"
+            tmp = resumable.part_root(parts, index)
             ds = LeRobotDataset.create(
                 cfg.repo_id, fps=10, features=dataset_features(cfg), root=tmp, robot_type=robot_type(cfg), use_videos=True
             )
@@ -203,18 +173,14 @@ def record(cfg: RecordConfig) -> dict:
                 skipped += part_skipped
                 continue
             ds.finalize()
-            (tmp / MARKER).write_text(json.dumps({"episodes": part_eps, "skipped_seeds": part_skipped, "next_seed": next_seed}))
-            final = parts / f"part-{index:04d}"
-            tmp.rename(final)
-            finished.append((final, {"episodes": part_eps, "skipped_seeds": part_skipped, "next_seed": next_seed}))
+            part_record = {"episodes": part_eps, "skipped_seeds": part_skipped, "next_seed": next_seed}
+            finished.append((resumable.finish_part(tmp, MARKER, part_record), part_record))
             episodes += part_eps
             skipped += part_skipped
     finally:
         bar.close()
         env.close()
 
-    part_roots = [p for p, _ in finished]
-    aggregate_datasets([cfg.repo_id] * len(part_roots), cfg.repo_id, roots=part_roots, aggr_root=root)
     summary = {
         "config": {k: (str(v) if isinstance(v, Path) else v) for k, v in asdict(cfg).items()},
         "task_text": text,
@@ -222,10 +188,7 @@ def record(cfg: RecordConfig) -> dict:
         "skipped_seeds": skipped,
         "attempts": len(episodes) + len(skipped),
     }
-    marker = root / "meta" / MARKER
-    marker.with_suffix(".tmp").write_text(json.dumps(summary, indent=1))
-    marker.with_suffix(".tmp").replace(marker)  # atomic: a record file means a complete dataset
-    shutil.rmtree(parts)
+    resumable.aggregate(root, cfg.repo_id, [p for p, _ in finished], MARKER, summary)
     print(
         f"wrote {len(episodes)} episodes ({sum(ep['steps'] for ep in episodes)} frames) to {root}; "
         f"skipped seeds (failed demos): {skipped or 'none'}"
@@ -235,12 +198,7 @@ def record(cfg: RecordConfig) -> dict:
 
 @parser.wrap()
 def _main(cfg: RecordConfig) -> int:
-    try:
-        record(cfg)
-    except (ValueError, FileExistsError, RuntimeError) as err:
-        print(f"claw-sim-record: error: {err}", file=sys.stderr)
-        return 2
-    return 0
+    return resumable.run_cli("claw-sim-record", record, cfg)
 
 
 def main() -> None:

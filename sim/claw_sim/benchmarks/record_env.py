@@ -11,18 +11,16 @@ and Procgen's action index as int64 (1,), OGBench's 5-d float32), for lookup set
 Episode `i` is played from seed `--seed + i`; every episode (seed, steps, the env's statistics)
 is listed in `<root>/meta/claw_record_env.json`.
 
-Resuming and writing are claw-sim-record's: the same part datasets under `<root>.parts/`
-(`claw_sim.record._parts_dir`), each a LeRobotDataset finalized and marked before the next
-starts, then merged with LeRobot's `aggregate_datasets`. Rerunning an interrupted command keeps the
-finished parts, drops an unfinished one and goes on from its first seed; a rerun on a complete
-dataset is a no-op.
+Resuming and writing are claw-sim-record's (`claw_sim.resumable`): the same part datasets under
+`<root>.parts/`, each a LeRobotDataset finalized and marked before the next starts, then merged with
+LeRobot's `aggregate_datasets`. Rerunning an interrupted command keeps the finished parts, drops an
+unfinished one and goes on from its first seed; a rerun on a complete dataset is a no-op (one killed
+while the parts were being deleted just finishes deleting them).
 """
 
 # No `from __future__ import annotations`: lerobot.configs.parser reads the real annotation of `_main`.
 
-import json
 import logging
-import shutil
 import sys
 import time
 from dataclasses import asdict, dataclass
@@ -31,8 +29,9 @@ from pathlib import Path
 from lerobot.configs import parser
 from tqdm import tqdm
 
+from claw_sim import resumable
 from claw_sim.benchmarks import ENVS, make_recorder
-from claw_sim.record import CAMERA_KEY, _parts_dir
+from claw_sim.record import CAMERA_KEY
 
 MARKER = "claw_record_env.json"
 MODES = ("train", "lookup")
@@ -74,39 +73,18 @@ def dataset_features(recorder, mode: str) -> dict:
     return features
 
 
-def _finished_parts(parts: Path) -> list[tuple[Path, dict]]:
-    done = []
-    for part in sorted(parts.glob("part-*")):
-        if part.name.endswith(".tmp"):
-            shutil.rmtree(part)  # an interrupted part: redone from its first seed
-            continue
-        if (part / MARKER).exists():
-            done.append((part, json.loads((part / MARKER).read_text())))
-    return done
-
-
 def record(cfg: RecordEnvConfig) -> dict:
     """Records (or resumes) the dataset `cfg` describes; returns the summary written to the marker file."""
     cfg.validate()
     root = Path(cfg.root)
-    parts = _parts_dir(root)
-    if (root / "meta" / MARKER).exists() and not parts.exists():
-        summary = json.loads((root / "meta" / MARKER).read_text())
-        if len(summary["episodes"]) >= cfg.episodes:
-            print(f"{root} is complete ({len(summary['episodes'])} episodes); nothing to do")
-            return summary
-        raise ValueError(f"{root} already holds {len(summary['episodes'])} episodes; record more into a new --root")
-    if root.exists() and not parts.exists():
-        raise FileExistsError(f"--root={root} exists and was not written by claw-record-env; pick a new folder")
+    summary = resumable.complete_summary(root, MARKER, cfg.episodes, "claw-record-env")
+    if summary is not None:
+        return summary
 
     recorder = make_recorder(cfg.env, task=cfg.task, render=cfg.render)
-    from lerobot.datasets.aggregate import aggregate_datasets
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
-    if root.exists():
-        shutil.rmtree(root)  # an interrupted aggregation of our own parts: redo it
-    parts.mkdir(parents=True, exist_ok=True)
-    finished = _finished_parts(parts)
+    parts, finished = resumable.start(root, MARKER)
     episodes = [ep for _, rec in finished for ep in rec["episodes"]]
     max_steps = cfg.max_steps or recorder.default_max_steps
     features = dataset_features(recorder, cfg.mode)
@@ -117,7 +95,7 @@ def record(cfg: RecordEnvConfig) -> dict:
     try:
         while len(episodes) < cfg.episodes:
             index = len(finished)
-            tmp = parts / f"part-{index:04d}.tmp"
+            tmp = resumable.part_root(parts, index)
             ds = LeRobotDataset.create(
                 cfg.repo_id, fps=recorder.fps, features=features, root=tmp, robot_type=robot_type, use_videos=True
             )
@@ -142,17 +120,12 @@ def record(cfg: RecordEnvConfig) -> dict:
                 bar.set_postfix(frames=frames_done, fps=f"{frames_done / (time.perf_counter() - t0):.1f}")
             ds.finalize()
             rec = {"episodes": part_eps}
-            (tmp / MARKER).write_text(json.dumps(rec))
-            final = parts / f"part-{index:04d}"
-            tmp.rename(final)
-            finished.append((final, rec))
+            finished.append((resumable.finish_part(tmp, MARKER, rec), rec))
             episodes += part_eps
     finally:
         bar.close()
         recorder.close()
 
-    part_roots = [p for p, _ in finished]
-    aggregate_datasets([cfg.repo_id] * len(part_roots), cfg.repo_id, roots=part_roots, aggr_root=root)
     summary = {
         "config": {k: (str(v) if isinstance(v, Path) else v) for k, v in asdict(cfg).items()},
         "max_steps": max_steps,
@@ -160,8 +133,7 @@ def record(cfg: RecordEnvConfig) -> dict:
         "action_meanings": recorder.action_meanings,
         "episodes": [{"episode_index": i, **ep} for i, ep in enumerate(episodes)],
     }
-    (root / "meta" / MARKER).write_text(json.dumps(summary, indent=1))
-    shutil.rmtree(parts)
+    resumable.aggregate(root, cfg.repo_id, [p for p, _ in finished], MARKER, summary)
     line = f"wrote {len(episodes)} episodes ({sum(ep['steps'] for ep in episodes)} frames) of {cfg.env} to {root}"
     if all("success" in ep for ep in episodes):
         line += f"; successful episodes: {sum(bool(ep['success']) for ep in episodes)}/{len(episodes)}"
@@ -171,12 +143,7 @@ def record(cfg: RecordEnvConfig) -> dict:
 
 @parser.wrap()
 def _main(cfg: RecordEnvConfig) -> int:
-    try:
-        record(cfg)
-    except (ValueError, FileExistsError, RuntimeError, ImportError) as err:
-        print(f"claw-record-env: error: {err}", file=sys.stderr)
-        return 2
-    return 0
+    return resumable.run_cli("claw-record-env", record, cfg, (*resumable.CLI_ERRORS, ImportError))
 
 
 def main() -> None:
