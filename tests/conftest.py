@@ -48,6 +48,20 @@ def run_cli(args: list[str], cwd: Path | None = None, timeout: float = 600, chec
     return proc
 
 
+def killed_while_deleting(parts: Path):
+    """A `shutil.rmtree` stand-in for a recorder killed while it deletes its parts folder `parts`
+    after the aggregation: part-0000 goes, then KeyboardInterrupt. Other paths are deleted as usual."""
+    rmtree = shutil.rmtree
+
+    def fake_rmtree(path, *args, **kwargs):
+        if Path(path) == parts:
+            rmtree(parts / "part-0000")
+            raise KeyboardInterrupt
+        return rmtree(path, *args, **kwargs)
+
+    return fake_rmtree
+
+
 @pytest.fixture(autouse=True)
 def _isolated_caches(tmp_path_factory, monkeypatch):
     home = tmp_path_factory.getbasetemp() / "hf_home"

@@ -2,10 +2,10 @@
 
 import json
 import shutil
-from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import killed_while_deleting
 
 from claw_sim.benchmarks import ENVS
 from claw_sim.benchmarks import record_env as rec
@@ -108,15 +108,7 @@ def test_kill_while_deleting_the_parts_is_finished_by_the_rerun(tmp_path, monkey
     )
     parts = tmp_path / "ds.parts"
     with monkeypatch.context() as patch:
-        rmtree = shutil.rmtree
-
-        def killed_while_deleting(path, *args, **kwargs):
-            if Path(path) == parts:
-                rmtree(parts / "part-0000")
-                raise KeyboardInterrupt
-            return rmtree(path, *args, **kwargs)
-
-        patch.setattr(shutil, "rmtree", killed_while_deleting)
+        patch.setattr(shutil, "rmtree", killed_while_deleting(parts))
         with pytest.raises(KeyboardInterrupt):
             rec.record(cfg)
     assert (tmp_path / "ds" / "meta" / "claw_record_env.json").exists() and (parts / "part-0001").exists()

@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import cli
+from conftest import cli, killed_while_deleting
 
 STEPS = 4  # env steps per scripted demo
 
@@ -149,15 +149,7 @@ def test_interrupted_aggregation_is_finished_by_the_rerun(where, tmp_path, monke
 
             patch.setattr(aggregate, "aggregate_datasets", half_aggregation)
         else:
-            rmtree = shutil.rmtree
-
-            def killed_while_deleting(path, *args, **kwargs):
-                if Path(path) == parts:
-                    rmtree(parts / "part-0000")
-                    raise KeyboardInterrupt
-                return rmtree(path, *args, **kwargs)
-
-            patch.setattr(shutil, "rmtree", killed_while_deleting)
+            patch.setattr(shutil, "rmtree", killed_while_deleting(parts))
         with pytest.raises(KeyboardInterrupt):
             rec.record(cfg)
     assert calls == [0, 1, 2] and cfg.root.exists() and parts.exists()
