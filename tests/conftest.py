@@ -4,8 +4,10 @@ from __future__ import annotations
 
 import os
 import shutil
+import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -46,6 +48,19 @@ def run_cli(args: list[str], cwd: Path | None = None, timeout: float = 600, chec
             f"{' '.join(args)} exited {proc.returncode}\n--- stdout ---\n{proc.stdout[-4000:]}\n--- stderr ---\n{proc.stderr[-6000:]}"
         )
     return proc
+
+
+def kill_when(args: list[str], ready, log: Path, timeout: float = 600) -> None:
+    """Starts the console script `args` (output to `log`) and SIGKILLs it as soon as `ready()` holds."""
+    with open(log, "w") as out:
+        proc = subprocess.Popen([cli(args[0]), *args[1:]], stdout=out, stderr=subprocess.STDOUT)
+        deadline = time.monotonic() + timeout
+        while not ready():
+            assert proc.poll() is None, f"{args[0]} ended before the kill point\n{log.read_text()[-4000:]}"
+            assert time.monotonic() < deadline, f"{args[0]} never reached the kill point"
+            time.sleep(0.01)
+        proc.send_signal(signal.SIGKILL)
+        assert proc.wait(timeout=60) == -signal.SIGKILL
 
 
 def killed_while_deleting(parts: Path):

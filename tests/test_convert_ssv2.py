@@ -5,14 +5,11 @@ from __future__ import annotations
 import json
 import os
 import shutil
-import signal
-import subprocess
-import time
 from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import cli, run_cli
+from conftest import cli, kill_when, run_cli
 from ssv2_fixtures import (
     clip_frames,
     expected_class,
@@ -200,19 +197,6 @@ def ssv2_shards(ssv2_input, tmp_path_factory) -> Path:
     convert(*ssv2_input, shards / "shard_0", "--shard_index=0", "--num_shards=2")
     convert(*ssv2_input, shards / "shard_1", "--shard_index=1", "--num_shards=2")
     return shards
-
-
-def kill_when(args: list[str], ready, log: Path, timeout: float = 600) -> None:
-    """Starts the console script `args` (output to `log`) and SIGKILLs it as soon as `ready()` holds."""
-    with open(log, "w") as out:
-        proc = subprocess.Popen([cli(args[0]), *args[1:]], stdout=out, stderr=subprocess.STDOUT)
-        deadline = time.monotonic() + timeout
-        while not ready():
-            assert proc.poll() is None, f"{args[0]} ended before the kill point\n{log.read_text()[-4000:]}"
-            assert time.monotonic() < deadline, f"{args[0]} never reached the kill point"
-            time.sleep(0.01)
-        proc.send_signal(signal.SIGKILL)
-        assert proc.wait(timeout=60) == -signal.SIGKILL
 
 
 def test_shards_then_a_killed_and_rerun_merge_equal_the_single_machine_run(

@@ -5,9 +5,6 @@ from __future__ import annotations
 import hashlib
 import json
 import re
-import signal
-import subprocess
-import time
 from collections import Counter
 from pathlib import Path
 
@@ -24,7 +21,7 @@ from claw_dataset_tools.relabel_lib import (
     shard_episodes,
     target_indices,
 )
-from conftest import cli, run_cli
+from conftest import cli, kill_when, run_cli
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
 from tiny_policies import TINY_ACT_FLAGS, TINY_ACT_KW, TINY_CLAW_KW
 
@@ -420,19 +417,6 @@ def side_file_windows(work: Path) -> list[tuple[str, int]]:
         with np.load(file) as data:
             entries += [(key.replace("_", ":"), data[key].shape[0]) for key in data.files]
     return entries
-
-
-def kill_when(args: list[str], ready, log: Path, timeout: float = 300) -> None:
-    """Starts the console script `args` (output to `log`) and SIGKILLs it as soon as `ready()` holds."""
-    with open(log, "w") as out:
-        proc = subprocess.Popen([cli(args[0]), *args[1:]], stdout=out, stderr=subprocess.STDOUT)
-        deadline = time.monotonic() + timeout
-        while not ready():
-            assert proc.poll() is None, f"{args[0]} ended before the kill point\n{log.read_text()[-4000:]}"
-            assert time.monotonic() < deadline, f"{args[0]} never reached the kill point"
-            time.sleep(0.01)
-        proc.send_signal(signal.SIGKILL)
-        assert proc.wait(timeout=60) == -signal.SIGKILL
 
 
 def test_a_killed_rank_and_a_killed_write_then_one_process_completes_every_window_once(
