@@ -9,7 +9,8 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
-from .conversion import ConversionError, EngineSettings, WorkerDied
+from .conversion_errors import ConversionError, WorkerDied
+from .engine_settings import EngineSettings
 
 DEFAULT_CAMERA_KEY = "observation.images.front"
 

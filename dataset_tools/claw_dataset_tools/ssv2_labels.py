@@ -14,16 +14,8 @@ import re
 from pathlib import Path
 from typing import Any
 
-from .conversion import (
-    BAD_ENTRY,
-    DUPLICATE_ID,
-    MISSING_LABEL,
-    MISSING_VIDEO,
-    UNSAFE_ID,
-    ClipItem,
-    ConversionError,
-    sort_key,
-)
+from .conversion_errors import ConversionError
+from .work_list import BAD_ENTRY, DUPLICATE_ID, MISSING_LABEL, MISSING_VIDEO, UNSAFE_ID, ClipItem, sort_key
 
 SPLITS = ("train", "validation", "test")
 CLASSES_FILE = "labels.json"

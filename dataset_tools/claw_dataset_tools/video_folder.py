@@ -13,7 +13,8 @@ import json
 import re
 from pathlib import Path, PurePosixPath
 
-from .conversion import BAD_ENTRY, MISSING_VIDEO, UNSAFE_ID, ClipItem, ConversionError, sort_key
+from .conversion_errors import ConversionError
+from .work_list import BAD_ENTRY, MISSING_VIDEO, UNSAFE_ID, ClipItem, sort_key
 
 EMBODIMENT_COLUMN = "embodiment"
 SOURCE_COLUMN = "source_video"
