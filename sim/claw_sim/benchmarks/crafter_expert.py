@@ -192,10 +192,15 @@ class CrafterRecorder:
         if list(crafter.constants.actions) != ACTIONS:
             raise RuntimeError(f"unexpected crafter action list {crafter.constants.actions}; this expert was written for crafter 1.8.3")
 
+    @staticmethod
+    def make_env(seed: int, max_steps: int):
+        """The Crafter env the recorder plays (64 x 64 agent view); a fresh one per seed replays it
+        exactly (`claw-plan` resets twice from the same seed)."""
+        return _crafter().Env(area=(64, 64), view=(9, 9), size=(64, 64), reward=True, length=max_steps, seed=seed)
+
     def episode(self, seed: int, max_steps: int, on_frame) -> dict:
         """Plays one episode; `on_frame(image, action)` gets each observation and the action taken from it."""
-        crafter = _crafter()
-        env = crafter.Env(area=(64, 64), view=(9, 9), size=(64, 64), reward=True, length=max_steps, seed=seed)
+        env = self.make_env(seed, max_steps)
         obs = env.reset()
         expert = WoodExpert(env, seed, self.epsilon)
         steps, wood, first_wood, ret = 0, 0, None, 0.0

@@ -63,13 +63,17 @@ class ProcgenRecorder:
         self.distribution_mode = distribution_mode
         from procgen import ProcgenGym3Env  # noqa: F401  (fail early with a clear import error)
 
-    def episode(self, seed: int, max_steps: int, on_frame) -> dict:
+    def make_env(self, seed: int):
+        """The one-level gym3 env of `seed` the recorder plays; a fresh one per seed replays it exactly."""
         from procgen import ProcgenGym3Env
 
-        env = ProcgenGym3Env(
+        return ProcgenGym3Env(
             num=1, env_name=self.game, distribution_mode=self.distribution_mode,
             num_levels=1, start_level=seed, rand_seed=seed,
         )
+
+    def episode(self, seed: int, max_steps: int, on_frame) -> dict:
+        env = self.make_env(seed)
         policy = BiasedRandomActions(seed)
         _, obs, _ = env.observe()
         steps, ret, done = 0, 0.0, False
