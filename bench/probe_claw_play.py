@@ -106,6 +106,7 @@ class Probe:
         f_tr, f_te = pca_apply(diff[self.train], mean, components), pca_apply(diff[~self.train], mean, components)
         self.pixel = self.r2(f_tr, f_te, "action")
         self.pixel_leak = self.r2(f_tr, f_te, "ee_next")
+        self.pixel_knn = self.knn_r2(f_tr, f_te, "action")
 
     def r2(self, f_tr: torch.Tensor, f_te: torch.Tensor, key: str) -> torch.Tensor:
         y = self.pairs[key]
@@ -119,9 +120,21 @@ class Probe:
         lam.train(was)
         return z
 
+    def knn_r2(self, f_tr: torch.Tensor, f_te: torch.Tensor, key: str, k: int = 10) -> torch.Tensor:
+        """Held-out R² of k-nearest-neighbour regression (standardised features): a nonlinear read-out,
+        to tell 'the action is not in z' from 'the action is in z, but not linearly'."""
+        y = self.pairs[key]
+        y_tr, y_te = y[self.train].double(), y[~self.train].double()
+        mean, std = f_tr.mean(0), f_tr.std(0).clamp_min(1e-8)
+        a, b = ((f_tr - mean) / std).double(), ((f_te - mean) / std).double()
+        idx = torch.cdist(b, a).topk(k, largest=False).indices
+        pred = y_tr[idx].mean(1)
+        return (1 - ((pred - y_te) ** 2).sum(0) / ((y_te - y_te.mean(0)) ** 2).sum(0)).float()
+
     def measure(self, lam: LatentActionModel) -> dict[str, torch.Tensor]:
         z = self.latents(lam)
         return {"action": self.r2(z[self.train], z[~self.train], "action"),
+                "knn": self.knn_r2(z[self.train], z[~self.train], "action"),
                 "leak": self.r2(z[self.train], z[~self.train], "ee_next"), "erank": effective_rank(z)}  # fmt: skip
 
 
@@ -195,6 +208,8 @@ def main() -> None:
     p.add_argument("--loss-weighting", default="none", choices=["none", "min_snr"])
     p.add_argument("--min-snr-gamma", type=float, default=5.0)
     p.add_argument("--prediction", default="eps", choices=["eps", "v"])
+    p.add_argument("--time-power", type=float, default=1.0, help="training t density ∝ t^(p-1) (1: uniform, the paper's)")
+    p.add_argument("--delta-max", type=float, default=1.0, help="scale of the δ schedule (1: the paper's, δ → 1)")
     p.add_argument("--steps", type=int, default=2000)
     p.add_argument("--eval-every", type=int, default=500)
     p.add_argument("--batch", type=int, default=16)
@@ -236,7 +251,7 @@ def main() -> None:
     held = held[torch.randperm(len(held), generator=torch.Generator().manual_seed(1))[:32]]
     print(f"data {time.perf_counter() - t0:.0f}s: {len(train)} training clips, {len(pairs['prev'])} probe pairs "
           f"({int(probe.train.sum())} fit / {int((~probe.train).sum())} scored); pixel anchor R² {fmt(probe.pixel)}, "
-          f"pixel leak R² {fmt(probe.pixel_leak)}", flush=True)  # fmt: skip
+          f"pixel leak R² {fmt(probe.pixel_leak)}, pixel kNN R² {fmt(probe.pixel_knn)}", flush=True)  # fmt: skip
 
     common = {"image_size": args.size, "patch_size": args.patch, "latent_dim": args.latent_dim}
     lam = LatentActionModel(dim=args.lam_dim, depth=args.lam_depth, heads=args.heads, tokens=args.lam_tokens,
@@ -246,6 +261,14 @@ def main() -> None:
     model = CLAW(lam, wm, VPSDE(), target=args.target, residual_scale=args.residual_scale,
                  loss_weighting=args.loss_weighting, min_snr_gamma=args.min_snr_gamma,
                  prediction=args.prediction)
+    if args.time_power != 1.0:  # t = t_eps + (1 - t_eps) u^(1/p): density ∝ t^(p-1), more weight on high noise
+        sde, power = model.sde, args.time_power
+
+        def skewed_time(n, generator=None, device=None):
+            u = torch.rand(n, generator=generator, device=device if generator is None else generator.device)
+            return (sde.t_eps + (1.0 - sde.t_eps) * u.pow(1.0 / power)).to(device)
+
+        sde.sample_time = skewed_time
     head = torch.nn.Linear(args.latent_dim, 3)
     if args.supervised or args.oracle_z:
         # The true actions of the training play (ur5e and hand), one target per transition of each clip.
@@ -278,7 +301,7 @@ def main() -> None:
         else:
             extra = "" if args.supervised else " | x0 PSNR true/shuf@0.5 {:.2f}/{:.2f}".format(*x0_meter(model, held))
         print(f"step {step:5d} {time.perf_counter() - start:5.0f}s {logs}| R² {fmt(m['action'])} | leak R² "
-              f"{fmt(m['leak'])} | erank {float(m['erank']):.2f}{extra}", flush=True)  # fmt: skip
+              f"{fmt(m['leak'])} | kNN R² {fmt(m['knn'])} | erank {float(m['erank']):.2f}{extra}", flush=True)  # fmt: skip
 
     batch_idx = torch.zeros(0, dtype=torch.long)
     if args.oracle_z:
@@ -309,6 +332,7 @@ def main() -> None:
         else:
             delay = args.adversarial_delay
             delta = 0.0 if args.no_adversarial or step <= delay else adversarial_weight(step - 1 - delay, adv_steps)
+            delta *= args.delta_max
             out = model.training_loss(train[idx], delta, adversarial=not args.no_adversarial)
         opt.zero_grad(set_to_none=True)
         out["loss"].backward()
@@ -329,7 +353,8 @@ def main() -> None:
         print(f"PF-ODE meters ({args.ode_steps} steps): " + ", ".join(f"{k} {v:.3f}" for k, v in meters.items()))
     m = probe.measure(lam)
     print(f"RESULT train {train_s:.0f}s | R² xyz {fmt(m['action'])} | pixel anchor {fmt(probe.pixel)} | leak R² "
-          f"{fmt(m['leak'])} (pixel {fmt(probe.pixel_leak)}) | erank {float(m['erank']):.2f}"
+          f"{fmt(m['leak'])} (pixel {fmt(probe.pixel_leak)}) | kNN R² {fmt(m['knn'])} (pixel {fmt(probe.pixel_knn)}) "
+          f"| erank {float(m['erank']):.2f}"
           + (f" | ΔPSNR {meters['delta_psnr']:.2f} leakage {meters['leakage_psnr']:.2f}" if sampled else ""), flush=True)  # fmt: skip
 
 
