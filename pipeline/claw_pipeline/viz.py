@@ -1,7 +1,8 @@
 """`claw-viz`: Rerun recordings of CLAW datasets, world-model imagination and policy rollouts.
 
 Writes a `.rrd` file (no viewer, no network port) unless `--spawn=true` opens the viewer. Views:
-`episode`, `imagination`, `transfer`, `retrieval`, `policy`, or `all` (one recording, one tab each).
+`episode`, `imagination`, `transfer`, `retrieval`, `policy`, or `all` (one recording, one tab each);
+`plan` (not in `all`) shows a saved `claw-plan` problem (`--plan_file=<output_dir>/viz_problem.npz`).
 
 Examples:
 
@@ -17,6 +18,8 @@ claw-viz --view=retrieval --dataset.repo_id=local/play_latent --dataset.root=DIR
 # 5. a policy rollout in the claw_ur5 simulator with its predicted actions
 claw-viz --view=policy --policy_path=outputs/claw-demo/train/claw_act_push_duck/checkpoints/last/pretrained_model --task=push_duck
 #    (--layout=table: the layouts claw-demo's demos and evaluations use; default wide)
+# 6. a claw-plan problem: chosen plans, CEM candidates, imagined vs real frames
+claw-viz --view=plan --plan_file=outputs/plan/ninja/viz_problem.npz
 ```
 Open a recording with `rerun FILE.rrd`.
 """
@@ -29,7 +32,8 @@ from pathlib import Path
 import numpy as np
 from lerobot.configs import parser
 
-VIEWS = ("episode", "imagination", "transfer", "retrieval", "policy")
+VIEWS = ("episode", "imagination", "transfer", "retrieval", "policy", "plan")
+ALL_VIEWS = VIEWS[:5]  # `--view=all`; `plan` reads a claw-plan output instead of a dataset
 
 
 @dataclass
@@ -70,13 +74,15 @@ class VizConfig:
     max_steps: int | None = None
     seed: int = 0
     device: str = "cpu"
+    # Plan view: the viz_problem.npz claw-plan wrote into its --output_dir.
+    plan_file: Path | None = None
     # Output .rrd file (default outputs/claw-viz/<view>.rrd).
     output: Path | None = None
     # Open the Rerun viewer as well as writing the file.
     spawn: bool = False
 
     def views(self) -> list[str]:
-        names = list(VIEWS) if self.view == "all" else [v.strip() for v in self.view.split(",") if v.strip()]
+        names = list(ALL_VIEWS) if self.view == "all" else [v.strip() for v in self.view.split(",") if v.strip()]
         bad = [v for v in names if v not in VIEWS]
         if bad or not names:
             raise ValueError(f"--view={self.view!r}: unknown view(s) {bad}; choose from {list(VIEWS)} or 'all'")
@@ -107,7 +113,7 @@ def write_views(cfg: VizConfig) -> Path:
 
     views = cfg.views()
     out = Path(cfg.output) if cfg.output else Path("outputs/claw-viz") / f"{cfg.view.replace(',', '_')}.rrd"
-    needs_data = [v for v in views if v != "policy"]
+    needs_data = [v for v in views if v not in ("policy", "plan")]
     if needs_data and (cfg.dataset.repo_id is None or cfg.dataset.root is None):
         raise ValueError(f"view(s) {needs_data} need --dataset.repo_id and --dataset.root")
     needs_claw = [v for v in views if v in ("imagination", "transfer")]
@@ -115,6 +121,8 @@ def write_views(cfg: VizConfig) -> Path:
         raise ValueError(f"view(s) {needs_claw} need a claw checkpoint: --claw_path=.../pretrained_model")
     if "policy" in views and cfg.policy_path is None:
         raise ValueError("the policy view needs --policy_path=<claw_act or act checkpoint> (and --task)")
+    if "plan" in views and cfg.plan_file is None:
+        raise ValueError("the plan view needs --plan_file=<claw-plan output_dir>/viz_problem.npz")
 
     policy = load_claw(cfg.claw_path, cfg.device) if cfg.claw_path else None
     data = None
@@ -152,6 +160,10 @@ def write_views(cfg: VizConfig) -> Path:
             episode = run_policy_episode(cfg.policy_path, cfg.task, cfg.device, cfg.seed, cfg.max_steps,
                                          layout=cfg.layout)
             tabs.append(log_policy(rec, episode, cfg.task, cfg.policy_path))
+        elif view == "plan":
+            from claw_pipeline.views.plan import log_plan
+
+            tabs.append(log_plan(rec, cfg.plan_file))
     rec.send_blueprint(rrb.Blueprint(rrb.Tabs(*tabs) if len(tabs) > 1 else tabs[0], collapse_panels=False))
     rec.flush()
     rec.disconnect()
