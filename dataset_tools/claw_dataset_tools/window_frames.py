@@ -1,0 +1,88 @@
+"""Reading a LeRobotDataset's frames for claw-relabel: the row table and the frames of each window."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import torch
+
+from .relabel_errors import RelabelError
+from .relabel_windows import Window, target_indices
+
+
+def read_frame_table(root: Path) -> pd.DataFrame:
+    """index / episode_index / frame_index / timestamp (+ action) of every row, in parquet order.
+
+    The order is the one `lerobot.datasets.dataset_tools.add_features` assigns new values in.
+    """
+    files = sorted((root / "data").glob("*/*.parquet"))
+    if not files:
+        raise RelabelError(
+            f"--dataset.root={root}: no data/*/*.parquet files; is it a LeRobotDataset v3 folder?"
+        )
+    frames = [pd.read_parquet(f) for f in files]
+    return pd.concat(frames, ignore_index=True)
+
+
+class WindowFrames(torch.utils.data.Dataset):
+    """Decodes the frames a window needs (uint8, channels first) with LeRobot's decoders."""
+
+    def __init__(
+        self,
+        meta,
+        camera_key: str,
+        windows: list[Window],
+        table: pd.DataFrame,
+        stride: int,
+        video_backend: str | None,
+        tolerance_s: float,
+    ):
+        """`meta` is the dataset's `LeRobotDatasetMetadata` (read here, not kept: workers get plain data)."""
+        self.repo_id, self.root, self.camera_key = meta.repo_id, Path(meta.root), camera_key
+        self.windows, self.stride = windows, stride
+        self.video_backend, self.tolerance_s = video_backend, tolerance_s
+        root = self.root
+        self.is_video = camera_key in meta.video_keys
+        by_episode = table.groupby("episode_index")
+        self.timestamps = {
+            ep: np.asarray(g.sort_values("frame_index")["timestamp"], dtype=np.float64)
+            for ep, g in by_episode
+        }
+        self.rows = {ep: np.asarray(g.sort_values("frame_index")["index"]) for ep, g in by_episode}
+        self.video = {}
+        if self.is_video:
+            for ep in {w.episode for w in windows}:
+                info = meta.episodes[int(ep)]
+                self.video[ep] = (
+                    root / meta.get_video_file_path(int(ep), camera_key),
+                    info[f"videos/{camera_key}/from_timestamp"],
+                )
+        self._dataset = None  # image datasets: opened lazily in each worker
+
+    def __len__(self) -> int:
+        return len(self.windows)
+
+    def frame_range(self, w: Window) -> tuple[int, int]:
+        return w.start, int(target_indices(w.length, self.stride)[w.stop - 1])
+
+    def __getitem__(self, i: int) -> dict:
+        w = self.windows[i]
+        first, last = self.frame_range(w)
+        if self.is_video:
+            from lerobot.datasets.video_utils import decode_video_frames
+
+            path, offset = self.video[w.episode]
+            ts = (offset + self.timestamps[w.episode][first : last + 1]).tolist()
+            frames = decode_video_frames(path, ts, self.tolerance_s, self.video_backend, return_uint8=True)
+        else:
+            if self._dataset is None:
+                from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+                self._dataset = LeRobotDataset(self.repo_id, root=self.root)
+            rows = self.rows[w.episode][first : last + 1]
+            frames = torch.stack(
+                [(self._dataset[int(r)][self.camera_key] * 255).round().to(torch.uint8) for r in rows]
+            )
+        return {"index": i, "frames": frames}  # (n, 3, H, W) uint8
