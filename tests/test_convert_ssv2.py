@@ -298,6 +298,49 @@ def test_an_unfinished_run_refuses_other_settings_and_changed_clips(tmp_path):
         assert state() == before and not root.exists()
 
 
+def test_a_clip_rewritten_in_place_before_the_resume_is_converted_again(tmp_path):
+    """The work list is the same, but one converted clip got new bytes (another size) and one only a
+    new mtime: their parts are redone (the log names each clip), the untouched part is kept, and the
+    output holds the new frames, every clip once."""
+    videos, labels = make_ssv2(tmp_path / "input", train_ids=[1, 2, 3, 4, 5, 6, 7])
+    root, work = tmp_path / "ds", tmp_path / "ds.parts"
+    # Parts of 2 clips: 0 = (1, 2), 1 = (3, 4), 2 = (5, 6) journaled; killed inside part 3 = (7).
+    proc = convert(videos, labels, root, env={"CLAW_CONVERT_DEBUG_KILL": "after_episodes=7"}, check=False)
+    assert proc.returncode == -9 and not root.exists()
+    journaled = [json.loads(line) for line in (work / "journal.jsonl").read_text().splitlines()]
+    assert [r.get("part") for r in journaled] == [None, 0, 1, 2]
+    clip_1, clip_4 = videos / "1.webm", videos / "4.webm"
+    assert journaled[1]["inputs"][str(clip_1)] == [clip_1.stat().st_size, clip_1.stat().st_mtime_ns]
+
+    old_size = clip_1.stat().st_size
+    new_frames = clip_frames(101, expected_length(1) + 2)  # other colours, two frames longer
+    write_video(clip_1, new_frames)
+    assert clip_1.stat().st_size != old_size
+    stat_4 = clip_4.stat()
+    os.utime(clip_4, ns=(stat_4.st_atime_ns, stat_4.st_mtime_ns + 10**9))  # same bytes, new mtime
+    assert clip_4.stat().st_size == stat_4.st_size
+
+    proc = convert(videos, labels, root)
+    assert f"input clip {clip_1} changed since part 0 was written (size {old_size} -> " in proc.stdout
+    assert (
+        f"input clip {clip_4} changed since part 1 was written (mtime_ns {stat_4.st_mtime_ns} -> "
+        f"{stat_4.st_mtime_ns + 10**9}); redoing part 1"
+    ) in proc.stdout
+    assert len([line for line in proc.stdout.splitlines() if line.startswith("input clip")]) == 2
+    assert "resuming: 1 of 4 parts already done, 3 to go" in proc.stdout  # part 2 kept
+    episodes = read_episodes(root, "local/ssv2")
+    assert [ep["key"] for ep in episodes] == ["1", "2", "3", "4", "5", "6", "7"]
+    for ep in episodes:
+        clip_id = int(ep["key"])
+        source = new_frames if clip_id == 1 else clip_frames(clip_id, expected_length(clip_id))
+        source = np.stack([f.transpose(2, 0, 1) for f in source])
+        assert ep["frames"].shape == source.shape, clip_id
+        assert np.abs(ep["frames"].astype(int) - source).mean() < 6, clip_id
+    report = json.loads((root / "meta" / "claw_conversion_report.json").read_text())
+    assert [e["key"] for e in report["episodes"]] == [ep["key"] for ep in episodes]
+    assert report["episodes"][0]["frames"] == len(new_frames)
+
+
 def test_unknown_json_shape_is_a_clear_error_naming_the_file(tmp_path):
     from claw_dataset_tools.conversion import ConversionError
     from claw_dataset_tools.convert_ssv2 import ConvertSSv2Config, convert_ssv2

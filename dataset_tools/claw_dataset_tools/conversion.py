@@ -42,6 +42,7 @@ from .conversion_report import (
     write_json_atomic,
 )
 from .engine_settings import EngineSettings, PartSpec, settings_diff
+from .input_stats import changed_clips, describe_change
 from .journal import Journal
 from .kill_hook import DEBUG_KILL_ENV, debug_kill
 from .output_geometry import check_encodable, resolve_geometry
@@ -145,11 +146,18 @@ def run_conversion(all_items: list[ClipItem], settings: EngineSettings, log=prin
     chunks = [
         items[i * settings.clips_per_part : (i + 1) * settings.clips_per_part] for i in range(num_parts)
     ]
+    for i, part in sorted(journal.parts().items()):
+        changed = changed_clips(part.get("inputs"), chunks[i]) if i < num_parts else []
+        for path, recorded, now in changed:
+            log(f"input clip {path} changed since part {i} was written ({describe_change(recorded, now)}); "
+                f"redoing part {i}")  # fmt: skip
+        if changed:
+            journal.append({"kind": "part_redo", "part": i, "changed": [path for path, _, _ in changed]})
     done = journal.parts()
     if parts_dir.exists():
         for leftover in parts_dir.iterdir():
             index = int(leftover.name.split("-")[-1]) if leftover.name.startswith("part-") else -1
-            if index not in done:  # written by a run that died before journaling it
+            if index not in done:  # not journaled (the run died first) or to be redone (a clip changed)
                 shutil.rmtree(leftover) if leftover.is_dir() else leftover.unlink()
     pending = [i for i in range(num_parts) if i not in done]
     spec = PartSpec(

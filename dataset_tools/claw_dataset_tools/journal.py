@@ -1,4 +1,8 @@
-"""The conversion's append-only journal of finished parts (`<work_dir>/journal.jsonl`, fsync'd)."""
+"""The conversion's append-only journal of finished parts (`<work_dir>/journal.jsonl`, fsync'd).
+
+Records: one `header` (settings, work-list digest), a `part` per finished part, `part_redo` when a
+resume found a part's input clip changed (the part counts as not done from then on), `merge_started`.
+"""
 
 from __future__ import annotations
 
@@ -31,7 +35,14 @@ class Journal:
         return next((r for r in self.records if r.get("kind") == "header"), None)
 
     def parts(self) -> dict[int, dict]:
-        return {r["part"]: r for r in self.records if r.get("kind") == "part"}
+        """The finished parts: the last `part` record of each index, unless a `part_redo` came after it."""
+        done: dict[int, dict] = {}
+        for r in self.records:
+            if r.get("kind") == "part":
+                done[r["part"]] = r
+            elif r.get("kind") == "part_redo":
+                done.pop(r["part"], None)
+        return done
 
     def has(self, kind: str) -> bool:
         return any(r.get("kind") == kind for r in self.records)

@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from .engine_settings import PartSpec
+from .input_stats import stat_clip
 from .kill_hook import debug_kill
 from .video_io import ClipError, decode_clip
 from .work_list import ClipItem
@@ -45,7 +46,8 @@ def convert_part(part_index: int, items: list[ClipItem], part_root: str, spec: P
     """Writes the clips of one part into a fresh LeRobotDataset at `part_root`; returns its journal record.
 
     A clip is decoded completely before its first frame is added, so a decode failure leaves no trace
-    in the dataset. A part where every clip was skipped leaves no folder behind.
+    in the dataset. A part where every clip was skipped leaves no folder behind. The record's `inputs`
+    holds [size, mtime_ns] of every clip read, taken before decoding (input_stats: resume checks them).
     """
     global _episode_count
     started = time.perf_counter()
@@ -61,13 +63,14 @@ def convert_part(part_index: int, items: list[ClipItem], part_root: str, spec: P
         **spec.column_features,
     }
     dataset = None
-    episodes, skipped = [], []
+    episodes, skipped, inputs = [], [], {}
     max_bytes = spec.max_clip_bytes
     for item in items:
         if item.skip_reason is not None:
             skipped.append(_skip_record(item, item.skip_reason, item.skip_detail))
             _report_progress()
             continue
+        inputs[item.path] = stat_clip(item.path)
         try:
             frames, probe = decode_clip(
                 item.path, size=spec.size, target_fps=spec.fps, crop=spec.crop,
@@ -106,7 +109,10 @@ def convert_part(part_index: int, items: list[ClipItem], part_root: str, spec: P
     if dataset is not None:
         dataset.finalize()
     seconds = round(time.perf_counter() - started, 3)
-    return {"kind": "part", "part": part_index, "episodes": episodes, "skipped": skipped, "seconds": seconds}
+    return {
+        "kind": "part", "part": part_index, "episodes": episodes, "skipped": skipped, "inputs": inputs,
+        "seconds": seconds,
+    }  # fmt: skip
 
 
 def _create_dataset(root: Path, features: dict, spec: PartSpec):
