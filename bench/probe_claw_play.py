@@ -210,6 +210,7 @@ def main() -> None:
     p.add_argument("--prediction", default="eps", choices=["eps", "v"])
     p.add_argument("--time-power", type=float, default=1.0, help="training t density ∝ t^(p-1) (1: uniform, the paper's)")
     p.add_argument("--delta-max", type=float, default=1.0, help="scale of the δ schedule (1: the paper's, δ → 1)")
+    p.add_argument("--lam-shift", type=int, default=0, help="train the LAM on clips shifted by up to this many px (same shift per clip)")
     p.add_argument("--steps", type=int, default=2000)
     p.add_argument("--eval-every", type=int, default=500)
     p.add_argument("--batch", type=int, default=16)
@@ -269,6 +270,19 @@ def main() -> None:
             return (sde.t_eps + (1.0 - sde.t_eps) * u.pow(1.0 / power)).to(device)
 
         sde.sample_time = skewed_time
+    if args.lam_shift > 0:  # the LAM sees each training clip translated by one random (dy, dx): motion survives, place does not
+        plain_encode, shift = model.encode, args.lam_shift
+
+        def shifted_encode(frames: torch.Tensor) -> torch.Tensor:
+            if not model.training:
+                return plain_encode(frames)
+            b, t, ch, h, w = frames.shape
+            padded = F.pad(frames.flatten(1, 2), (shift, shift, shift, shift), mode="replicate").view(b, t, ch, h + 2 * shift, w + 2 * shift)
+            off = torch.randint(0, 2 * shift + 1, (b, 2))
+            crops = torch.stack([padded[k, :, :, oy : oy + h, ox : ox + w] for k, (oy, ox) in enumerate(off.tolist())])
+            return plain_encode(crops)
+
+        model.encode = shifted_encode
     head = torch.nn.Linear(args.latent_dim, 3)
     if args.supervised or args.oracle_z:
         # The true actions of the training play (ur5e and hand), one target per transition of each clip.
