@@ -167,6 +167,8 @@ def test_bad_inputs_are_clear_errors(tmp_path, tiny_claw, ur5_lookup, monkeypatc
     no_action = _record_lookup(tmp_path / "no_action", "claw_ur5", episodes=1, steps=3, with_action=False)
     cases.append((_flags(tiny_claw, tmp_path / "c", no_action), f"--lookup_dataset.root={no_action} has no 'action'"))
     cases.append((_flags(tiny_claw, tmp_path / "d", tmp_path / "missing"), "is not a LeRobotDataset"))
+    cases.append((_flags(tiny_claw, tmp_path / "e", ur5_lookup, env="procgen_ninja"),
+                  "its action is float32 (4,), but procgen_ninja takes one int64 action index"))
     for args, message in cases:
         assert _in_process(monkeypatch, args) == 2, message
         err = capsys.readouterr().err
