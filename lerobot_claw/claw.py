@@ -27,6 +27,7 @@ from torch import Tensor, nn
 
 from .adversarial import grad_reverse
 from .lam import LatentActionModel
+from .lam_view import shift_clips
 from .metrics import mean_pairwise_cosine
 from .sampler import check_sampler, sample
 from .uvit import UViT
@@ -107,11 +108,14 @@ class CLAW(nn.Module):
         adversarial: bool = True,
         generator: torch.Generator | None = None,
         measure_zonly: bool = True,
+        lam_shift: int = 0,
     ) -> dict[str, Tensor]:
         """frames (B, c+1, C, H, W) in [-1, 1] -> dict of scalar tensors (loss has the graph).
 
         With `adversarial=False` (the paper's "No Adv." ablation) the z-only pass is still evaluated
         under no_grad when `measure_zonly` (a leakage meter), but it is not part of `loss`.
+        `lam_shift > 0` (not in the paper) shows the LAM each clip translated by a random offset of
+        up to that many pixels (`lam_view.shift_clips`); the world model keeps the frames as they are.
         """
         self._check_clip(frames)
         b, c = frames.shape[0], frames.shape[1] - 1
@@ -119,7 +123,7 @@ class CLAW(nn.Module):
             raise ValueError(
                 f"clip has {c} transitions but the world model takes at most max_actions={self.max_actions}"
             )
-        z = self.encode(frames)  # (B, c, latent)
+        z = self.encode(shift_clips(frames, lam_shift, generator))  # (B, c, latent)
         cond, future = frames[:, 0], frames[:, 1:]
         x0 = self.to_target(future, cond)
         gen_device = generator.device if generator is not None else frames.device

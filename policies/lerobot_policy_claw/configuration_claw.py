@@ -144,6 +144,14 @@ class ClawConfig(PreTrainedConfig):
         adversarial_steps: *preset* n_steps of the δ schedule; set it to `--steps` (paper 100k).
         adversarial_start_step: δ stays 0 before this step (the z-only pass still trains the world
             model), then the schedule runs over `adversarial_steps` (paper 0: from the first step).
+        lam_shift: Not in the paper (0 = off, the paper). From `lam_shift_start_step` on, the LAM sees
+            each training clip translated by one random offset of up to this many pixels (the world
+            model keeps the frames as they are): the motion survives, its place does not, so the
+            next absolute position cannot leak into z (docs/model.md, "Latents that carry the
+            action"; lerobot_claw.lam_view). Inference is never shifted.
+        lam_shift_start_step: Training step from which `lam_shift` applies: the world model first
+            learns to use z at all (z then carries where the arm ends up), then the shift leaves z
+            only the motion.
         optimizer_lr / optimizer_weight_decay / optimizer_betas / optimizer_eps: AdamW (paper
             3e-4 / 0.03 / (0.99, 0.99); eps is PyTorch's default).
         optimizer_grad_clip_norm: Global gradient-norm clip (not in the paper; 1.0, see docs/claw.md).
@@ -197,6 +205,8 @@ class ClawConfig(PreTrainedConfig):
     adversarial_cap: float = 0.999
     adversarial_steps: int | None = None
     adversarial_start_step: int = 0
+    lam_shift: int = 0
+    lam_shift_start_step: int = 0
 
     # Training.
     optimizer_lr: float = 3e-4
@@ -274,6 +284,11 @@ class ClawConfig(PreTrainedConfig):
                 raise ClawConfigError(f"--policy.{name}={getattr(self, name)!r} is not one of {', '.join(choices)}")
         if not self.residual_scale > 0:
             raise ClawConfigError(f"--policy.residual_scale={self.residual_scale} must be > 0")
+        if self.lam_shift < 0 or self.lam_shift_start_step < 0:
+            raise ClawConfigError(
+                f"--policy.lam_shift={self.lam_shift} and --policy.lam_shift_start_step={self.lam_shift_start_step} "
+                "must be >= 0"
+            )
         if self.adversarial_start_step < 0:
             raise ClawConfigError(f"--policy.adversarial_start_step={self.adversarial_start_step} must be >= 0")
         if self.adversarial_steps < 1 or self.num_sampling_steps < 1:

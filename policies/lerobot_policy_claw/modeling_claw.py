@@ -151,6 +151,12 @@ class ClawPolicy(PreTrainedPolicy):
             valid = ~pad.to(frames.device).bool().reshape(frames.shape[0], -1).any(dim=1)
         return frames, valid
 
+    @property
+    def lam_shift(self) -> int:
+        """The LAM's random view shift at the current step (`lam_shift` from `lam_shift_start_step`)."""
+        cfg = self.config
+        return cfg.lam_shift if int(self.train_step) >= cfg.lam_shift_start_step else 0
+
     def forward(self, batch: dict[str, Tensor]) -> tuple[Tensor, dict[str, float]]:
         """Joint LAM + world model loss on the batch's clips; logs losses, δ and the meters."""
         frames, valid = self._clip_from_batch(batch)
@@ -166,7 +172,8 @@ class ClawPolicy(PreTrainedPolicy):
             logs.update(self._meters)
             return loss, logs
         clip = self._to_model(frames[valid])  # (B', c+1, 3, H, W) in [-1, 1]
-        out = self.model.training_loss(clip, delta, adversarial=self.config.adversarial)
+        shift = {"lam_shift": self.lam_shift} if self.lam_shift else {}  # CLAW's option; off by default
+        out = self.model.training_loss(clip, delta, adversarial=self.config.adversarial, **shift)
         logs["loss_cond"] = float(out["loss_cond"].detach())
         logs["loss_zonly"] = float(out["loss_zonly"].detach())
         if self._last_latents is not None:
