@@ -80,6 +80,15 @@ class LatentActionModel(nn.Module):
 
     def forward(self, o_prev: Tensor, o_next: Tensor) -> Tensor:
         """(B, C, H, W) x2 in [-1, 1] -> (B, latent_dim) with unit ℓ2 norm."""
+        z = self.embed(o_prev, o_next)
+        if self.batch_norm is not None:
+            z = self.batch_norm(z.float())
+        # Normalise in fp32 so unit norm holds to fp32 precision under bf16 autocast too.
+        return F.normalize(z.float(), dim=-1)
+
+    def embed(self, o_prev: Tensor, o_next: Tensor) -> Tensor:
+        """The head's output before any normalisation, (B, latent_dim): what the baselines' bottlenecks
+        (vq.py, vae_lam.py) quantise or read as mean and log-variance."""
         if o_prev.shape != o_next.shape:
             raise ValueError(
                 f"LAM frames must have the same shape, got {tuple(o_prev.shape)} and {tuple(o_next.shape)}"
@@ -102,8 +111,4 @@ class LatentActionModel(nn.Module):
         x = torch.cat([self.action_token.expand(b, -1, -1).to(x.dtype), x], dim=1)  # (B, 1 + 2N or 1 + N, D)
         for block in self.blocks:
             x = block(x)
-        z = self.head(self.norm(x[:, 0]))  # (B, latent_dim)
-        if self.batch_norm is not None:
-            z = self.batch_norm(z.float())
-        # Normalise in fp32 so unit norm holds to fp32 precision under bf16 autocast too.
-        return F.normalize(z.float(), dim=-1)
+        return self.head(self.norm(x[:, 0]))  # (B, latent_dim)
