@@ -79,6 +79,7 @@ _LATENT_ACTION_RECIPE = (
     "--policy.wm_action_conditioning=adaln",
     "--policy.diffusion_target=residual",
     "--policy.prediction=v",
+    "--policy.lam_shift=2",
 )
 
 PRESETS: dict[str, Preset] = {
@@ -95,7 +96,7 @@ PRESETS: dict[str, Preset] = {
         # The small preset shrunk further: the point is that every stage runs, not what it learns.
         claw_args=("--policy.preset=small", "--policy.lam_dim=32", "--policy.lam_depth=1", "--policy.lam_heads=2",
                    "--policy.wm_dim=32", "--policy.wm_depth=2", "--policy.wm_heads=2", "--policy.num_sampling_steps=4",
-                   "--policy.diagnostics_freq=0", *_LATENT_ACTION_RECIPE),
+                   "--policy.diagnostics_freq=0", *_LATENT_ACTION_RECIPE, "--policy.lam_shift_start_step=2"),
         pretrain_steps=4,
         finetune_steps=4,
         scratch_steps=4,
@@ -120,14 +121,17 @@ PRESETS: dict[str, Preset] = {
         # optimiser (docs/model.md, "Learning at CPU scale"), plus the CPU recipe of docs/model.md,
         # "Latents that carry the action": pairs 3 frames apart (1-2 px of arm motion at 16x16), fused
         # LAM tokens, batch-standardised latents, adaLN z-conditioning, the residual target and
-        # v-prediction. Each is a flag whose default is the paper's; the table there says what each
-        # one bought on held-out play.
+        # v-prediction, and from step 1500 a LAM that sees each clip randomly shifted by up to 2 px
+        # (the motion survives, the arm's place does not). Each is a flag whose default is the
+        # paper's; the table there says what each one bought on held-out play.
         claw_steps=5000,
         claw_batch_size=16,
         claw_args=("--policy.preset=small", "--policy.image_size=16", "--policy.lam_dim=48", "--policy.lam_depth=2",
                    "--policy.wm_dim=64", "--policy.wm_depth=2", "--policy.num_action_tokens=2",
                    "--policy.optimizer_lr=2e-3", "--policy.optimizer_betas=[0.9,0.99]",
-                   "--policy.num_sampling_steps=20", *_LATENT_ACTION_RECIPE),
+                   "--policy.num_sampling_steps=20", *_LATENT_ACTION_RECIPE,
+                   # The LAM's view is shifted from step 1500 on, once the world model uses z at all.
+                   "--policy.lam_shift_start_step=1500"),
         # docs/claw_act.md, "What made scratch learn": on the table layouts the tiny ACT cut after
         # ResNet layer2 (an 8x8 map, 814 K parameters) learns Push and Push-and-Cover from 20 demos in
         # 2000 steps (0.70 / 0.60 on held-out seeds); 300 steps of the layer4 ACT learned nothing.
