@@ -2,6 +2,7 @@
 
 from .adversarial import adversarial_weight, grad_reverse
 from .claw import CLAW
+from .fdm import DeterministicFDM
 from .lam import LatentActionModel
 from .metrics import effective_rank, mean_pairwise_cosine, psnr
 from .planner import CEMResult, mpc_cem, nearest_neighbour_actions, run_mpc
@@ -20,7 +21,9 @@ from .runtime import keep_freed_memory
 from .sampler import SAMPLERS, network_calls, probability_flow_sample, sample, sample_from_generator
 from .transformer import set_attention_kernel
 from .uvit import UViT, structured_causal_mask
+from .vae_lam import VariationalLAM
 from .vpsde import VPSDE
+from .vq import QuantizedLAM, VectorQuantizer
 
 __all__ = [
     "CLAW",
@@ -28,8 +31,12 @@ __all__ = [
     "SAMPLERS",
     "VPSDE",
     "CEMResult",
+    "DeterministicFDM",
     "LatentActionModel",
+    "QuantizedLAM",
     "UViT",
+    "VariationalLAM",
+    "VectorQuantizer",
     "adversarial_weight",
     "build_claw",
     "chance_action_error",

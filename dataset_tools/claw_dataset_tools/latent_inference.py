@@ -29,13 +29,16 @@ def resolve_dtype(dtype: str, device: torch.device) -> torch.dtype | None:
 
 
 def encode_pairs(policy, prev: torch.Tensor, nxt: torch.Tensor, autocast: torch.dtype | None) -> torch.Tensor:
-    """(B, 3, H, W) uint8 pairs → (B, D) float32 unit-norm latents."""
+    """(B, 3, H, W) uint8 pairs → (B, D) float32 latents: unit-norm for CLAW; the LAPO / AdaWorld
+    baselines' latents as their world model reads them (quantised codes, posterior means)."""
     device = next(policy.parameters()).device
     frames = (
         torch.stack([prev, nxt], dim=1).to(device, non_blocking=True).float().div_(255.0)
     )  # (B, 2, 3, H, W)
     with torch.autocast(device.type, dtype=autocast or torch.float32, enabled=autocast is not None):
         z = policy.encode_latent_actions(frames)[:, 0]  # (B, D)
+    if not getattr(policy, "unit_norm_latents", True):
+        return z.float().cpu()
     # bf16 rounding moves the norm by ~1e-3; the targets must be on the sphere.
     return F.normalize(z.float(), dim=-1).cpu()
 

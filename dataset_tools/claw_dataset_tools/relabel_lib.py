@@ -178,6 +178,9 @@ def relabel_dataset(
             "camera_key": camera,
             "frame_stride": stride,
             "latent_dim": int(latents.shape[1]),
+            # CLAW's latents are unit-norm; the baselines' (objective lapo / adaworld) are not.
+            "objective": lam_config.get("objective", "claw"),
+            "latent_unit_norm": bool(getattr(policy, "unit_norm_latents", True)),
             "latent_key": LATENT_KEY,
             "original_action_key": ORIGINAL_ACTION_KEY if LATENT_KEY in meta.features else None,
             "episode_end": EPISODE_END_RULE,

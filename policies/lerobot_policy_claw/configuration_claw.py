@@ -26,6 +26,8 @@ DIFFUSION_TARGETS = ("frame", "residual")
 PREDICTIONS = ("eps", "v")
 LOSS_WEIGHTINGS = ("none", "min_snr")
 SAMPLERS = ("euler", "ddim", "heun", "dpmpp_2m")  # lerobot_claw.sampler.SAMPLERS
+# What is trained (docs/model.md, "Baselines: LAPO and AdaWorld"): the paper's CLAW, or a baseline.
+OBJECTIVES = ("claw", "lapo", "adaworld")
 
 # Fields filled from the preset when left at None, so `--policy.preset=small --policy.wm_depth=4`
 # takes the small preset and still honours the explicit override. Keys: ClawConfig field names.
@@ -100,6 +102,20 @@ class ClawConfig(PreTrainedConfig):
     (`--batch_size=512` in the paper).
 
     Args:
+        objective: What is trained: `claw` (the paper's method: unit-norm LAM + diffusion world
+            model, adversarial z-only pass unless `adversarial=false`, the "No Adv." row), `lapo`
+            (VQ latent, deterministic forward-dynamics world model, MSE; no adversarial pass) or
+            `adaworld` (β-VAE LAM; stage 1 with a deterministic decoder, stage 2 a diffusion world
+            model on the frozen stage-1 LAM's posterior means). docs/model.md, "Baselines".
+        vq_groups / vq_codebook_size / vq_commitment / vq_decay: `lapo`'s quantiser: the latent is
+            cut into `vq_groups` codes of latent_dim / vq_groups dims, each from its own codebook of
+            `vq_codebook_size` EMA-updated entries; commitment weight and EMA decay (LAPO: 16-dim
+            codes, 64 entries, 0.05, 0.999).
+        vae_beta: `adaworld`'s KL weight β (KL summed over latent dims, per-pixel MSE decoder loss).
+        adaworld_stage: 1 (LAM + deterministic decoder) or 2 (diffusion world model on the frozen
+            LAM); None = 2 when `lam_path` is given, else 1.
+        lam_path: `adaworld` stage 2: the stage-1 `pretrained_model` folder whose LAM is loaded
+            (from its model.safetensors) and frozen.
         preset: `paper` or `small`; fills every field left at None below.
         image_key: Camera the model trains on; None picks the first camera of the dataset.
         image_size: *preset* Side of the square model resolution (paper 64); the processor resizes.
@@ -138,7 +154,8 @@ class ClawConfig(PreTrainedConfig):
             integrator, N+1), `heun` (2nd order, 2N+1) or `dpmpp_2m` (DPM-Solver++(2M), multistep
             2nd order, N+1); the last three step uniformly in log-SNR. `--policy.sampler=dpmpp_2m
             --policy.num_sampling_steps=9` is 10 network calls per chunk (docs/model.md "Fast sampler").
-        adversarial: Adversarial latent regularisation; False is the paper's "No Adv." ablation.
+        adversarial: Adversarial latent regularisation; False is the paper's "No Adv." ablation
+            (objective `claw` only: the baselines never run the adversarial pass).
         adversarial_gamma: γ of the sigmoidal δ schedule (paper 10).
         adversarial_cap: Upper bound of δ (paper 0.999).
         adversarial_steps: *preset* n_steps of the δ schedule; set it to `--steps` (paper 100k).
@@ -164,6 +181,7 @@ class ClawConfig(PreTrainedConfig):
     """
 
     preset: str = "paper"
+    objective: str = "claw"
 
     # Inputs.
     image_key: str | None = None
@@ -208,6 +226,15 @@ class ClawConfig(PreTrainedConfig):
     lam_shift: int = 0
     lam_shift_start_step: int = 0
 
+    # Baselines (objective lapo / adaworld).
+    vq_groups: int = 2
+    vq_codebook_size: int = 64
+    vq_commitment: float = 0.05
+    vq_decay: float = 0.999
+    vae_beta: float = 2e-4
+    adaworld_stage: int | None = None
+    lam_path: str | None = None
+
     # Training.
     optimizer_lr: float = 3e-4
     optimizer_weight_decay: float = 0.03
@@ -238,7 +265,42 @@ class ClawConfig(PreTrainedConfig):
         for name, value in preset_values(self.preset).items():
             if getattr(self, name) is None:
                 setattr(self, name, value)
+        if self.adaworld_stage is None:
+            self.adaworld_stage = 2 if self.lam_path else 1
         self._check_values()
+        self._check_objective()
+
+    @property
+    def adversarial_pass(self) -> bool:
+        """Whether training runs the adversarial z-only pass (only CLAW with `adversarial`)."""
+        return self.objective == "claw" and self.adversarial
+
+    @property
+    def deterministic_world_model(self) -> bool:
+        """True where the world model is a deterministic forward-dynamics model (LAPO, AdaWorld stage 1)."""
+        return self.objective == "lapo" or (self.objective == "adaworld" and self.adaworld_stage == 1)
+
+    def _check_objective(self) -> None:
+        if self.objective not in OBJECTIVES:
+            raise ClawConfigError(f"--policy.objective={self.objective!r} is not one of {', '.join(OBJECTIVES)}")
+        if self.objective == "lapo":
+            if self.vq_groups < 1 or self.latent_dim % self.vq_groups:
+                raise ClawConfigError(
+                    f"--policy.vq_groups={self.vq_groups} must divide --policy.latent_dim={self.latent_dim}"
+                )
+            if self.vq_codebook_size < 2 or not 0.0 <= self.vq_decay < 1.0 or self.vq_commitment < 0:
+                raise ClawConfigError(
+                    "--policy.vq_codebook_size must be >= 2, --policy.vq_decay in [0, 1), --policy.vq_commitment >= 0"
+                )
+        if self.vae_beta < 0:
+            raise ClawConfigError(f"--policy.vae_beta={self.vae_beta} must be >= 0")
+        if self.adaworld_stage not in (1, 2):
+            raise ClawConfigError(f"--policy.adaworld_stage={self.adaworld_stage} must be 1 or 2")
+        if self.lam_path and not (self.objective == "adaworld" and self.adaworld_stage == 2):
+            raise ClawConfigError(
+                f"--policy.lam_path is the frozen LAM of AdaWorld's stage 2; it needs --policy.objective=adaworld "
+                f"and --policy.adaworld_stage=2 (got objective={self.objective!r}, stage {self.adaworld_stage})"
+            )
 
     def _check_values(self) -> None:
         """Fails at parse time, before any dataset is opened, on inconsistent numbers."""

@@ -15,6 +15,11 @@ prediction of a clip starts from the *same* initial noise, so differences come f
   nothing about *this* clip's frames beyond the motion; large means z encodes the future frames.
 - `psnr_copy_first`: PSNR of repeating o_i for every target, the do-nothing baseline that
   `psnr_rollout` has to beat.
+Baselines (`--policy.objective`, docs/model.md "Baselines"): the random latents of `psnr_random`
+come from each LAM's own space (unit directions for CLAW, uniformly drawn codes for LAPO's VQ, the
+N(0, I) prior for AdaWorld's β-VAE). A deterministic FDM (LAPO, AdaWorld stage 1) makes one
+deterministic prediction per clip (the shared noise is ignored) and has no z-only pass, so
+`psnr_zonly`, `psnr_zonly_shuffled` and `leakage_psnr` are NaN for it.
 Latent meters (cheap): `latent_effective_rank` (1 = collapsed onto one direction, up to
 latent_dim), `latent_mean_cosine` (1 = every latent identical), `latent_norm` (1 by construction).
 """
@@ -54,6 +59,13 @@ def random_unit_latents(shape: tuple[int, ...], generator: torch.Generator) -> T
     return F.normalize(torch.randn(shape, generator=generator, device=generator.device), dim=-1)
 
 
+def random_latents(model: CLAW, shape: tuple[int, ...], generator: torch.Generator) -> Tensor:
+    """The ΔPSNR baseline's latents, from the LAM's own latent space: uniform unit directions (CLAW),
+    uniformly drawn codes (LAPO's VQ), draws from the N(0, I) prior (AdaWorld's β-VAE)."""
+    own = getattr(model.lam, "random_latents", None)
+    return own(shape, generator) if own is not None else random_unit_latents(shape, generator)
+
+
 @torch.no_grad()
 def per_sample_psnrs(model: CLAW, clip: Tensor, num_steps: int, seed: int = 0) -> dict[str, Tensor]:
     """Per-sample PSNRs `(B,)` of the five predictions and the copy baseline for a clip batch.
@@ -65,18 +77,24 @@ def per_sample_psnrs(model: CLAW, clip: Tensor, num_steps: int, seed: int = 0) -
     gen = torch.Generator(device="cpu").manual_seed(seed)
     noise = torch.randn(target.shape, generator=gen).to(device=clip.device, dtype=clip.dtype)
     z = model.encode(clip)  # (B, c, latent_dim)
-    z_random = random_unit_latents(tuple(z.shape), gen).to(device=z.device, dtype=z.dtype)
+    z_random = random_latents(model, tuple(z.shape), gen).to(device=z.device, dtype=z.dtype)
     # Another clip's latents; with one sample there is no other clip, so fall back to random ones.
     z_other = z.roll(1, dims=0) if b > 1 else z_random
 
     def predict(latents: Tensor, with_cond: bool) -> Tensor:
         return model.predict(first, latents, num_steps=num_steps, with_cond=with_cond, noise=noise)
 
+    if getattr(model, "deterministic", False):
+        # A deterministic FDM has no z-only pass (no loss trains it): the leakage meters are NaN.
+        nan = torch.full((b,), float("nan"), device=clip.device)
+        zonly, zonly_shuffled = nan, nan
+    else:
+        zonly, zonly_shuffled = psnr(predict(z, False), target), psnr(predict(z_other, False), target)
     return {
         "psnr_rollout": psnr(predict(z, True), target),
         "psnr_random": psnr(predict(z_random, True), target),
-        "psnr_zonly": psnr(predict(z, False), target),
-        "psnr_zonly_shuffled": psnr(predict(z_other, False), target),
+        "psnr_zonly": zonly,
+        "psnr_zonly_shuffled": zonly_shuffled,
         "psnr_copy_first": psnr(first[:, None].expand_as(target), target),
         "latents": z,
     }

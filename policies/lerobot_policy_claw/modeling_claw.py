@@ -10,27 +10,37 @@ adversarial δ schedule, and the meters of `diagnostics.py`.
 
 from __future__ import annotations
 
+import contextvars
+import json
+from pathlib import Path
 from typing import Any
 
 import torch
 from lerobot.policies.pretrained import PreTrainedPolicy
+from safetensors.torch import load_file
 from torch import Tensor
 
 from lerobot_claw import CLAW, VPSDE, LatentActionModel, UViT, adversarial_weight
+from lerobot_claw.fdm import DeterministicFDM
+from lerobot_claw.vae_lam import VariationalLAM
+from lerobot_claw.vq import QuantizedLAM, VectorQuantizer
 from lerobot_policy_claw.configuration_claw import ClawConfig
 from lerobot_policy_claw.diagnostics import compute_meters, latent_spread
 from lerobot_policy_claw.processor_claw import resize_frames
 
 
 def build_model(config: ClawConfig) -> CLAW:
-    """Maps the config onto the `lerobot_claw` constructors, in one place."""
+    """Maps the config onto the `lerobot_claw` constructors, in one place.
+
+    objective `claw`: LatentActionModel + CLAW; `lapo`: QuantizedLAM + DeterministicFDM; `adaworld`:
+    VariationalLAM + DeterministicFDM (stage 1) or + CLAW (stage 2, the diffusion world model)."""
     common = {
         "image_size": config.image_size,
         "patch_size": config.patch_size,
         "latent_dim": config.latent_dim,
         "init": config.init_scheme,
     }
-    lam = LatentActionModel(
+    lam_kwargs = dict(
         dim=config.lam_dim,
         depth=config.lam_depth,
         heads=config.lam_heads,
@@ -40,6 +50,17 @@ def build_model(config: ClawConfig) -> CLAW:
         spatial_position=config.lam_spatial_position,
         **common,
     )
+    if config.objective == "claw":
+        lam = LatentActionModel(**lam_kwargs)
+    elif config.objective == "lapo":
+        quantizer = VectorQuantizer(
+            config.latent_dim, config.vq_groups, config.vq_codebook_size, config.vq_commitment, config.vq_decay
+        )
+        lam = QuantizedLAM(LatentActionModel(**lam_kwargs), quantizer)
+    else:  # adaworld: the head gives mean and log-variance
+        lam = VariationalLAM(
+            LatentActionModel(**{**lam_kwargs, "latent_dim": 2 * config.latent_dim}), beta=config.vae_beta
+        )
     world_model = UViT(
         dim=config.wm_dim,
         depth=config.wm_depth,
@@ -50,7 +71,8 @@ def build_model(config: ClawConfig) -> CLAW:
         **common,
     )
     sde = VPSDE(beta_0=config.beta_0, beta_1=config.beta_1)
-    return CLAW(
+    model_class = DeterministicFDM if config.deterministic_world_model else CLAW
+    return model_class(
         lam,
         world_model,
         sde,
@@ -61,6 +83,41 @@ def build_model(config: ClawConfig) -> CLAW:
         prediction=config.prediction,
         sampler=config.sampler,
     )
+
+
+def load_frozen_lam(model: CLAW, lam_path: str) -> None:
+    """AdaWorld stage 2: the LAM weights of a stage-1 checkpoint (`model.lam.*` of its
+    model.safetensors; weights only, no pickle), loaded strictly and frozen."""
+    from lerobot_policy_claw.configuration_claw import ClawConfigError
+
+    folder = Path(lam_path)
+    weights, config_file = folder / "model.safetensors", folder / "config.json"
+    if not weights.is_file() or not config_file.is_file():
+        raise ClawConfigError(
+            f"--policy.lam_path={lam_path}: no config.json + model.safetensors there; pass the AdaWorld stage-1 "
+            "run's checkpoints/last/pretrained_model folder"
+        )
+    saved = json.loads(config_file.read_text())
+    if saved.get("type") != "claw" or saved.get("objective") != "adaworld" or saved.get("adaworld_stage") != 1:
+        raise ClawConfigError(
+            f"--policy.lam_path={lam_path} is not an AdaWorld stage-1 checkpoint (type {saved.get('type')!r}, "
+            f"objective {saved.get('objective')!r}, stage {saved.get('adaworld_stage')!r}); train one with "
+            "--policy.objective=adaworld --policy.adaworld_stage=1"
+        )
+    prefix = "model.lam."
+    state = {k[len(prefix) :]: v for k, v in load_file(str(weights)).items() if k.startswith(prefix)}
+    try:
+        model.lam.load_state_dict(state, strict=True)
+    except RuntimeError as err:
+        raise ClawConfigError(
+            f"--policy.lam_path={lam_path}: its LAM does not fit this config (same preset and lam_* flags as "
+            f"stage 1 needed): {err}"
+        ) from err
+
+
+# Set while `from_pretrained` builds the policy: its weights (a frozen LAM included) then come from
+# the checkpoint, so AdaWorld's `lam_path` is not read again (it may not exist on this machine).
+_LOADING_CHECKPOINT = contextvars.ContextVar("claw_loading_checkpoint", default=False)
 
 
 class ClawPolicy(PreTrainedPolicy):
@@ -91,6 +148,20 @@ class ClawPolicy(PreTrainedPolicy):
                 source=f"dataset {getattr(dataset_meta, 'repo_id', '')}".strip(),
             )
         self.model = build_model(config)
+        self.lam_frozen = config.objective == "adaworld" and config.adaworld_stage == 2
+        if self.lam_frozen:
+            if not _LOADING_CHECKPOINT.get():
+                if not config.lam_path:
+                    from lerobot_policy_claw.configuration_claw import ClawConfigError
+
+                    raise ClawConfigError(
+                        "--policy.adaworld_stage=2 trains the world model on a frozen stage-1 LAM: pass "
+                        "--policy.lam_path=<stage-1 run>/checkpoints/last/pretrained_model"
+                    )
+                load_frozen_lam(self.model, config.lam_path)
+            self.model.lam.requires_grad_(False)
+            self.model.lam.frozen = True  # posterior means, whatever mode a caller sets
+            self.model.lam.eval()
         # Optimizer steps taken, saved with the weights so a resumed run continues the δ schedule.
         self.register_buffer("train_step", torch.zeros((), dtype=torch.long))
         self._meters: dict[str, float] = {}
@@ -106,7 +177,29 @@ class ClawPolicy(PreTrainedPolicy):
         """The camera the model was trained on."""
         return self.config.image_key
 
+    @classmethod
+    def from_pretrained(cls, *args: Any, **kwargs: Any):
+        token = _LOADING_CHECKPOINT.set(True)
+        try:
+            return super().from_pretrained(*args, **kwargs)
+        finally:
+            _LOADING_CHECKPOINT.reset(token)
+
+    def train(self, mode: bool = True):
+        """A frozen LAM stays in eval mode (posterior means, no BatchNorm statistics updates)."""
+        super().train(mode)
+        if getattr(self, "lam_frozen", False):
+            self.model.lam.eval()
+        return self
+
+    @property
+    def unit_norm_latents(self) -> bool:
+        """True where the latents are unit-norm by construction (CLAW); the baselines' are not."""
+        return self.config.objective == "claw"
+
     def get_optim_params(self) -> Any:
+        if self.lam_frozen:
+            return [p for p in self.parameters() if p.requires_grad]
         return self.parameters()
 
     def reset(self) -> None:
@@ -119,7 +212,7 @@ class ClawPolicy(PreTrainedPolicy):
     @property
     def adversarial_delta(self) -> float:
         """δ for the current step (0 with the adversarial pass off)."""
-        if not self.config.adversarial:
+        if not self.config.adversarial_pass:
             return 0.0
         cfg = self.config
         return adversarial_weight(
@@ -173,9 +266,13 @@ class ClawPolicy(PreTrainedPolicy):
             return loss, logs
         clip = self._to_model(frames[valid])  # (B', c+1, 3, H, W) in [-1, 1]
         shift = {"lam_shift": self.lam_shift} if self.lam_shift else {}  # CLAW's option; off by default
-        out = self.model.training_loss(clip, delta, adversarial=self.config.adversarial, **shift)
+        out = self.model.training_loss(clip, delta, adversarial=self.config.adversarial_pass, **shift)
         logs["loss_cond"] = float(out["loss_cond"].detach())
-        logs["loss_zonly"] = float(out["loss_zonly"].detach())
+        if not self.config.deterministic_world_model:  # a deterministic FDM has no z-only pass
+            logs["loss_zonly"] = float(out["loss_zonly"].detach())
+        for name in ("loss_latent", "perplexity", "kl"):  # the baselines' bottleneck terms
+            if name in out:
+                logs[name] = float(out[name].detach())
         if self._last_latents is not None:
             logs.update(latent_spread(self._last_latents))
         if self.training and self._diagnostics_due():
@@ -185,6 +282,8 @@ class ClawPolicy(PreTrainedPolicy):
             )
             # Latent spread over a few samples says little; the per-step batch values cover it.
             self._meters = {k: v for k, v in meters.items() if not k.startswith("latent_")}
+            if self.config.deterministic_world_model:  # no z-only pass: its meters are NaN, not logged
+                self._meters = {k: v for k, v in self._meters.items() if "zonly" not in k and "leakage" not in k}
         # The last measurement is logged on every step so every rank emits the same keys each step
         # and LeRobot's windowed averages show the latest figures rather than zeros.
         logs.update(self._meters)
