@@ -19,7 +19,7 @@ class Entity:
 
 def read_rrd(path: str | Path) -> dict[str, Entity]:
     """`{entity_path: Entity}` over every chunk of the recording; temporal rows are ordered by the
-    entity's view timeline (step / frame_index / env_step / query)."""
+    entity's view timeline (step / frame_index / env_step / query / mpc_iteration)."""
     from rerun.experimental import RrdReader
 
     merged: dict[str, Entity] = {}
@@ -34,7 +34,7 @@ def read_rrd(path: str | Path) -> dict[str, Entity]:
             else:
                 ent.rows.setdefault(name, []).extend(values)
     for ent in merged.values():
-        timeline = next((c for c in ("step", "frame_index", "env_step", "query") if c in ent.rows), None)
+        timeline = next((c for c in ("step", "frame_index", "env_step", "query", "mpc_iteration") if c in ent.rows), None)
         if timeline is not None and len({len(v) for v in ent.rows.values()}) == 1:
             order = np.argsort(np.asarray(ent.rows[timeline]), kind="stable")
             ent.rows = {k: [v[i] for i in order] for k, v in ent.rows.items()}

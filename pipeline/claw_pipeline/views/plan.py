@@ -99,6 +99,7 @@ def log_plan(rec, npz_path: str | Path, root: str = "plan"):
         f"{cem} CEM iterations (final imagined frame)"), static=True)
     step = 0
     for i in range(n):
+        rec.reset_time()  # the candidates sit on mpc_iteration only (not on the last env_step as well)
         rec.set_time("mpc_iteration", sequence=i)
         j, r = chosen[i]
         for h in range(horizon):
