@@ -211,6 +211,7 @@ def main() -> None:
     p.add_argument("--time-power", type=float, default=1.0, help="training t density ∝ t^(p-1) (1: uniform, the paper's)")
     p.add_argument("--delta-max", type=float, default=1.0, help="scale of the δ schedule (1: the paper's, δ → 1)")
     p.add_argument("--lam-shift", type=int, default=0, help="train the LAM on clips shifted by up to this many px (same shift per clip)")
+    p.add_argument("--lam-shift-start", type=int, default=0, help="--lam-shift from this step on (a curriculum)")
     p.add_argument("--steps", type=int, default=2000)
     p.add_argument("--eval-every", type=int, default=500)
     p.add_argument("--batch", type=int, default=16)
@@ -270,11 +271,12 @@ def main() -> None:
             return (sde.t_eps + (1.0 - sde.t_eps) * u.pow(1.0 / power)).to(device)
 
         sde.sample_time = skewed_time
+    current_step = 0
     if args.lam_shift > 0:  # the LAM sees each training clip translated by one random (dy, dx): motion survives, place does not
         plain_encode, shift = model.encode, args.lam_shift
 
         def shifted_encode(frames: torch.Tensor) -> torch.Tensor:
-            if not model.training:
+            if not model.training or current_step <= args.lam_shift_start:
                 return plain_encode(frames)
             b, t, ch, h, w = frames.shape
             padded = F.pad(frames.flatten(1, 2), (shift, shift, shift, shift), mode="replicate").view(b, t, ch, h + 2 * shift, w + 2 * shift)
@@ -334,6 +336,7 @@ def main() -> None:
     acc, n = {}, 0
     report(0, "")
     for step in range(1, args.steps + 1):
+        current_step = step
         idx = torch.randint(len(train), (args.batch,), generator=gen)
         if args.oracle_z:
             batch_idx = idx
