@@ -112,4 +112,6 @@ def test_policy_switches_the_shift_on_at_its_start_step(monkeypatch):
     assert tiny_config().lam_shift == 0  # the paper's behaviour by default
     with pytest.raises(ClawConfigError, match="lam_shift"):
         tiny_config(lam_shift=-1)
+    with pytest.raises(ClawConfigError, match="objective=claw only"):
+        tiny_config(lam_shift=2, objective="lapo")
     assert CAM in batch

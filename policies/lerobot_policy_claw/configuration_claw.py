@@ -283,6 +283,11 @@ class ClawConfig(PreTrainedConfig):
     def _check_objective(self) -> None:
         if self.objective not in OBJECTIVES:
             raise ClawConfigError(f"--policy.objective={self.objective!r} is not one of {', '.join(OBJECTIVES)}")
+        if self.lam_shift and self.objective != "claw":
+            raise ClawConfigError(
+                f"--policy.lam_shift={self.lam_shift} is an option of objective=claw only; drop it for "
+                f"--policy.objective={self.objective}"
+            )
         if self.objective == "lapo":
             if self.vq_groups < 1 or self.latent_dim % self.vq_groups:
                 raise ClawConfigError(
