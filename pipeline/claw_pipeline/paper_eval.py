@@ -53,6 +53,7 @@ class PaperEvalConfig:
     crafter_train_episodes: int | None = None
     eval_episodes: int | None = None
     claw_steps: int | None = None
+    batch_size: int | None = None
     seeds: list[int] | None = None
     num_samples: int | None = None
     device: str | None = None
@@ -78,9 +79,9 @@ class PaperEvalConfig:
         if bad or not self.envs or len(set(self.envs)) != len(self.envs):
             raise UsageError(f"--envs={self.envs}: give a non-empty subset of {list(TABLE7_ENVS)}, each once")
         p = p.with_overrides(train_episodes=self.train_episodes, crafter_train_episodes=self.crafter_train_episodes,
-                             eval_episodes=self.eval_episodes, claw_steps=self.claw_steps, num_samples=self.num_samples,
+                             eval_episodes=self.eval_episodes, claw_steps=self.claw_steps, batch_size=self.batch_size, num_samples=self.num_samples,
                              device=self.device, jobs=self.jobs, seeds=tuple(self.seeds) if self.seeds else None)
-        for name in ("train_episodes", "crafter_train_episodes", "eval_episodes", "claw_steps", "num_samples", "jobs"):
+        for name in ("train_episodes", "crafter_train_episodes", "eval_episodes", "claw_steps", "batch_size", "num_samples", "jobs"):
             if getattr(p, name) < 1:
                 raise UsageError(f"--{name}={getattr(p, name)} must be at least 1")
         if len(set(p.seeds)) != len(p.seeds):
