@@ -17,6 +17,7 @@ import torch.nn.functional as F  # noqa: N812
 from torch import Tensor
 
 from .claw import CLAW
+from .lam_view import shift_clips
 from .metrics import mean_pairwise_cosine
 
 
@@ -38,18 +39,19 @@ class DeterministicFDM(CLAW):
         adversarial: bool = False,
         generator: torch.Generator | None = None,
         measure_zonly: bool = True,
+        lam_shift: int = 0,
     ) -> dict[str, Tensor]:
         """frames (B, c+1, C, H, W) -> loss = MSE(FDM(o_i, z), target) + the LAM's bottleneck term.
 
-        `delta`, `adversarial`, `generator` and `measure_zonly` are accepted for CLAW's signature and
-        ignored (no adversarial pass, nothing random beyond the LAM's own sampling)."""
+        `delta`, `adversarial` and `measure_zonly` are accepted for CLAW's signature and ignored (no
+        adversarial pass); `lam_shift` (and `generator`, its offsets) shifts the LAM's view as in CLAW."""
         self._check_clip(frames)
         c = frames.shape[1] - 1
         if c > self.max_actions:
             raise ValueError(
                 f"clip has {c} transitions but the world model takes at most max_actions={self.max_actions}"
             )
-        z = self.encode(frames)
+        z = self.encode(shift_clips(frames, lam_shift, generator))
         aux = dict(getattr(self.lam, "last_aux", {}) or {})
         first = frames[:, 0]
         target = self.to_target(frames[:, 1:], first)
