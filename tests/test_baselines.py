@@ -121,9 +121,11 @@ def test_lapo_gradient_reaches_the_encoder_through_the_quantiser_and_the_loss_fa
     torch.manual_seed(0)
     model = tiny_fdm(QuantizedLAM(tiny_encoder(8), VectorQuantizer(8, 2, 16)))
     clips = torch.rand(4, 3, 3, 16, 16) * 2 - 1
+    # The U-ViT's output layer starts at zero (its output then ignores z); give it weights first.
+    torch.nn.init.normal_(model.world_model.decoder_pred.weight, std=0.02)
     out = model.training_loss(clips)
     assert math.isnan(float(out["loss_zonly"])) and float(out["loss_latent"]) > 0
-    out["loss"].backward()
+    out["loss_cond"].backward()  # the FDM's loss alone: through the codes, only the straight-through path
     enc = [p.grad for p in model.lam.encoder.parameters() if p.grad is not None]
     assert enc and any(float(g.abs().sum()) > 0 for g in enc)
     head = model.lam.encoder.head[-1].weight.grad
@@ -137,7 +139,7 @@ def test_lapo_gradient_reaches_the_encoder_through_the_quantiser_and_the_loss_fa
         opt.zero_grad()
         model.training_loss(clips)["loss"].backward()
         opt.step()
-    assert float(model.training_loss(clips)["loss_cond"]) < 0.7 * first
+    assert float(model.training_loss(clips)["loss_cond"].detach()) < 0.7 * first
     # Deterministic prediction: noise, generator and steps do not matter.
     model.eval()
     z = model.encode(clips)
