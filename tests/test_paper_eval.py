@@ -1,0 +1,84 @@
+"""`claw-paper-eval --table=7 --preset=quick` end to end on one env (every real command), then resume."""
+
+from __future__ import annotations
+
+import json
+import math
+import re
+
+import pytest
+
+from claw_pipeline.paper_presets import EVAL_SEED, TABLE7_ROWS, get_table7_preset
+from claw_pipeline.paper_tables import PAPER_TABLE7
+from conftest import run_cli
+
+ENV = "procgen_jumper"
+SEEDS = get_table7_preset("quick").seeds
+N_STAGES = 2 + 2 * len(TABLE7_ROWS) * len(SEEDS)  # two recordings, a train + a diagnose per row and seed
+
+
+@pytest.fixture(scope="module")
+def quick_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("paper_eval") / "t7"
+    proc = run_cli(["claw-paper-eval", "--table=7", "--preset=quick", f"--envs={ENV}", f"--output_dir={out}"],
+                   timeout=1800)
+    return out, proc
+
+
+@pytest.mark.slow
+def test_quick_table7_has_every_cell_measured(quick_run):
+    out, proc = quick_run
+    report = json.loads((out / "report.json").read_text())
+    assert report["table"] == 7 and report["envs"] == [ENV] and report["rows"] == list(TABLE7_ROWS)
+    for row in TABLE7_ROWS:
+        cell = report["cells"][row][ENV]
+        for column, key in (("psnr", "psnr_rollout"), ("delta_psnr", "delta_psnr")):
+            stats = cell[column]
+            assert stats["n"] == len(SEEDS) and math.isfinite(stats["mean"]) and math.isfinite(stats["std"]), stats
+            # Measured: each seed's figure is the one its claw-diagnose run wrote on the held-out video.
+            on_disk = [json.loads((out / "diagnostics" / f"{row}_{ENV}_s{s}.json").read_text()) for s in SEEDS]
+            assert stats["scores"] == [d[key] for d in on_disk]
+            assert all(d["dataset"] == f"local/t7_{ENV}_heldout" for d in on_disk)
+            assert stats["mean"] == pytest.approx(sum(stats["scores"]) / len(SEEDS))
+        assert report["paper"][row][ENV] == PAPER_TABLE7[row][ENV]
+    # Held-out video from other seeds than the training video.
+    data = report["data"][ENV]
+    assert data["train"]["seeds"].startswith("0-") and data["eval"]["seeds"].startswith(f"{EVAL_SEED}-")
+    assert all(st["status"] == "ran" for st in report["stages"]) and len(report["stages"]) == N_STAGES
+    # The markdown: the paper's layout, our row and the paper's row for each method, seeds and spread.
+    md = (out / "report.md").read_text()
+    table = md.split("## Table 7")[1].split("###")[0]
+    assert "| Method | Jumper PSNR↑ | Jumper ΔPSNR↑ |" in table
+    for row, title in (("claw", "CLAW"), ("claw_no_adv", "CLAW No-Adv")):
+        paper = PAPER_TABLE7[row][ENV]
+        assert f"| {title} (paper) | {paper['psnr']:.2f} | {paper['delta_psnr']:.2f} |" in table
+        ours = report["cells"][row][ENV]
+        assert (f"| {title} (ours) | {ours['psnr']['mean']:.2f} ± {ours['psnr']['std']:.2f} "
+                f"| {ours['delta_psnr']['mean']:.2f} ± {ours['delta_psnr']['std']:.2f} |") in table
+    assert str(list(SEEDS)) in table and "held-out" in table
+    assert "### Spread and CLAW vs No-Adv" in md and "### Per seed" in md and "paper's training frames" in md
+    assert "## Table 7" in proc.stdout
+
+
+@pytest.mark.slow
+def test_quick_table7_resumes(quick_run):
+    out, _ = quick_run
+    first = json.loads((out / "report.json").read_text())
+    again = run_cli(["claw-paper-eval", "--table=7", "--preset=quick", f"--envs={ENV}", f"--output_dir={out}"],
+                    timeout=900)
+    report = json.loads((out / "report.json").read_text())
+    assert all(st["status"] == "skipped" for st in report["stages"])
+    assert len(re.findall(r"\] .* \.\.\. skipped", again.stdout)) == N_STAGES
+    assert report["cells"] == first["cells"]
+    # Other sizes into the same folder are refused, not mixed.
+    refused = run_cli(["claw-paper-eval", "--table=7", "--preset=quick", "--claw_steps=3", f"--envs={ENV}",
+                       f"--output_dir={out}"], check=False, timeout=900)
+    assert refused.returncode == 2 and "other settings" in refused.stderr
+
+
+def test_table1_is_a_clear_error(tmp_path):
+    proc = run_cli(["claw-paper-eval", "--table=1", "--preset=quick", f"--output_dir={tmp_path / 'x'}"],
+                   check=False, timeout=900)
+    assert proc.returncode == 2
+    assert "claw-paper-eval: error: --table=1" in proc.stderr and "not implemented yet; see issue 12" in proc.stderr
+    assert not (tmp_path / "x").exists()
