@@ -61,8 +61,9 @@ def random_unit_latents(shape: tuple[int, ...], generator: torch.Generator) -> T
 
 def random_latents(model: CLAW, shape: tuple[int, ...], generator: torch.Generator) -> Tensor:
     """The ΔPSNR baseline's latents, from the LAM's own latent space: uniform unit directions (CLAW),
-    uniformly drawn codes (LAPO's VQ), draws from the N(0, I) prior (AdaWorld's β-VAE)."""
-    own = getattr(model.lam, "random_latents", None)
+    uniformly drawn codes (LAPO's VQ), draws from the N(0, I) prior (AdaWorld's β-VAE). A model
+    without a LAM of its own kind (any object with CLAW's encode/rollout interface) gets unit directions."""
+    own = getattr(getattr(model, "lam", None), "random_latents", None)
     return own(shape, generator) if own is not None else random_unit_latents(shape, generator)
 
 
