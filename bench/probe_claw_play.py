@@ -34,6 +34,7 @@ from lerobot_policy_claw.diagnostics import compute_meters
 from lerobot_policy_claw.processor_claw import resize_frames
 
 from lerobot_claw import CLAW, VPSDE, LatentActionModel, UViT, adversarial_weight, effective_rank, psnr
+from lerobot_claw.lam_view import shift_clips
 from lerobot_claw.probes import pca_apply, pca_fit, ridge_probe
 
 TRAIN_SEEDS = {"ur5e": 100_000, "hand": 200_000}  # claw-demo's play seeds
@@ -278,11 +279,7 @@ def main() -> None:
         def shifted_encode(frames: torch.Tensor) -> torch.Tensor:
             if not model.training or current_step <= args.lam_shift_start:
                 return plain_encode(frames)
-            b, t, ch, h, w = frames.shape
-            padded = F.pad(frames.flatten(1, 2), (shift, shift, shift, shift), mode="replicate").view(b, t, ch, h + 2 * shift, w + 2 * shift)
-            off = torch.randint(0, 2 * shift + 1, (b, 2))
-            crops = torch.stack([padded[k, :, :, oy : oy + h, ox : ox + w] for k, (oy, ox) in enumerate(off.tolist())])
-            return plain_encode(crops)
+            return plain_encode(shift_clips(frames, shift))
 
         model.encode = shifted_encode
     head = torch.nn.Linear(args.latent_dim, 3)
