@@ -80,5 +80,5 @@ def test_table1_is_a_clear_error(tmp_path):
     proc = run_cli(["claw-paper-eval", "--table=1", "--preset=quick", f"--output_dir={tmp_path / 'x'}"],
                    check=False, timeout=900)
     assert proc.returncode == 2
-    assert "claw-paper-eval: error: --table=1" in proc.stderr and "not implemented yet; see issue 12" in proc.stderr
+    assert "claw-paper-eval: error: --table=1" in proc.stderr and "not implemented yet; see issues 12 and 13" in proc.stderr
     assert not (tmp_path / "x").exists()

@@ -1,0 +1,60 @@
+"""What every `claw-paper-eval` table shares: the usage error, the stage checks, the run file.
+
+A table module (`paper_table7.py`, ...) builds its stage list from public commands on claw-demo's
+`StageRunner`; these checks decide whether a finished stage's output is really there (a resumed run
+skips a stage only when its check passes).
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+CKPT = Path("checkpoints/last/pretrained_model")
+RUN_FILE = "paper_eval_run.json"
+
+
+class UsageError(ValueError):
+    """A bad flag: printed as `claw-paper-eval: error: ...`, exit 2."""
+
+
+def dataset_check(root: Path):
+    def check() -> None:
+        info = Path(root) / "meta" / "info.json"
+        if not info.is_file() or json.loads(info.read_text()).get("total_frames", 0) <= 0:
+            raise FileNotFoundError(f"no LeRobotDataset with frames at {root}")
+    return check
+
+
+def ckpt_check(run: Path):
+    def check() -> None:
+        if not (run / CKPT / "model.safetensors").is_file():
+            raise FileNotFoundError(f"no checkpoint weights at {run / CKPT}")
+    return check
+
+
+def json_check(path: Path, read=None):
+    """The stage wrote a JSON file that `read` (default: json.loads) accepts."""
+    def check() -> None:
+        if read is not None:
+            read(path)
+        elif not Path(path).is_file():
+            raise FileNotFoundError(f"no output at {path}")
+        else:
+            json.loads(Path(path).read_text())
+    return check
+
+
+def check_run_file(root: Path, settings: dict[str, Any]) -> None:
+    """A folder belongs to one table and one set of sizes: refuse to mix (more --envs is fine)."""
+    path = root / RUN_FILE
+    if path.is_file():
+        before = json.loads(path.read_text())
+        diff = {k: (before.get(k), v) for k, v in settings.items() if before.get(k) != v}
+        if diff:
+            raise UsageError(f"{root} holds a run with other settings ({diff}, before → now); "
+                             "use a new --output_dir or the same flags")
+    else:
+        root.mkdir(parents=True, exist_ok=True)
+        path.write_text(json.dumps(settings, indent=2))
