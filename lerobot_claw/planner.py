@@ -5,7 +5,9 @@ Choices the paper leaves open:
   each latent coordinate gets its own std (floored at `min_std` so the search never freezes).
 - `project_to_sphere`: LAM latents are unit-norm and the world model never saw anything else, so
   samples are normalised per step before the rollout; the elites' statistics are taken on the
-  projected samples.
+  projected samples. A model with another latent space passes `project_to_sphere=False` and its own
+  `project` (e.g. LAPO's quantiser) and `init_mean` / `init_std` (e.g. its prior or codebook spread);
+  the same rule holds: the rollout and the elites' statistics see the projected samples.
 - The best sequence is the best seen over all CEM iterations (Algorithm 1 ranks the last batch;
   keeping the overall best can only lower the returned cost).
 """
@@ -44,14 +46,19 @@ def mpc_cem(
     num_elites: int = 32,
     iterations: int = 5,
     latent_dim: int = 32,
-    init_std: float = 1.0,
+    init_std: float | Tensor = 1.0,
     min_std: float = 0.05,
     project_to_sphere: bool = True,
+    project: Callable[[Tensor], Tensor] | None = None,
     cost_fn: Callable[[Tensor, Tensor], Tensor] = final_frame_mse,
     generator: torch.Generator | None = None,
     init_mean: Tensor | None = None,
 ) -> CEMResult:
-    """One CEM optimisation of a latent plan from `obs` (C, H, W) towards `goal` (C, H, W)."""
+    """One CEM optimisation of a latent plan from `obs` (C, H, W) towards `goal` (C, H, W).
+
+    `init_mean` (horizon, d) and `init_std` (a float, or a tensor broadcastable to (horizon, d)) set
+    the first sampling distribution; `project` maps (N, horizon, d) samples into the model's latent
+    space (after the sphere projection, if that is on)."""
     if not 0 < num_elites <= num_samples:
         raise ValueError(f"num_elites must be in 1..num_samples={num_samples}, got {num_elites}")
     obs = obs.squeeze(0) if obs.dim() == 4 else obs
@@ -60,7 +67,7 @@ def mpc_cem(
     mean = (
         torch.zeros(horizon, latent_dim, device=device) if init_mean is None else init_mean.to(device).float()
     )
-    std = torch.full((horizon, latent_dim), float(init_std), device=device)
+    std = torch.as_tensor(init_std, dtype=torch.float32, device=device).expand(horizon, latent_dim).clone()
     obs_batch = obs.unsqueeze(0).expand(num_samples, *obs.shape)
     best_plan, best_cost = mean.clone(), float("inf")
     for _ in range(iterations):
@@ -71,6 +78,8 @@ def mpc_cem(
         samples = mean + std * eps
         if project_to_sphere:
             samples = F.normalize(samples, dim=-1)
+        if project is not None:
+            samples = project(samples)
         with torch.no_grad():
             costs = cost_fn(rollout_fn(obs_batch, samples), goal).float()  # (N,)
         order = torch.argsort(costs)

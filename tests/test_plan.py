@@ -263,3 +263,57 @@ def test_success_summary_sem():
     assert s["success_rate"] == 0.75 and s["successes"] == 3 and s["n"] == 4
     assert s["sem"] == pytest.approx(np.std([1, 0, 1, 1], ddof=1) / 2)
     assert planning.success_summary([True])["sem"] is None
+
+
+@pytest.mark.parametrize("objective", ["claw", "lapo", "adaworld"])
+def test_cem_plans_in_each_objectives_latent_space(objective):
+    """claw-plan's CEM samples where each world model was trained: CLAW's unit sphere (as before the
+    baselines), LAPO's codebook (its quantiser applied to the samples), AdaWorld's N(0, I) prior."""
+    from lerobot.configs.types import FeatureType, PolicyFeature
+    from lerobot_claw.planner import mpc_cem
+    from lerobot_policy_claw.configuration_claw import ClawConfig
+    from lerobot_policy_claw.modeling_claw import ClawPolicy
+    from tiny_policies import TINY_CLAW_KW
+
+    from claw_pipeline.plan import make_rollout_fn
+    from claw_pipeline.plan_latents import latent_space
+
+    torch.manual_seed(0)
+    features = {"observation.images.front": PolicyFeature(FeatureType.VISUAL, (3, 16, 16))}
+    policy = ClawPolicy(ClawConfig(**TINY_CLAW_KW, objective=objective, image_size=16, num_action_tokens=2,
+                                   num_sampling_steps=2, diagnostics_freq=0, device="cpu", input_features=features))
+    if objective == "lapo":  # one training-mode pass moves some codebook entries (the EMA)
+        policy.train()
+        policy.forward({"observation.images.front": torch.rand(8, 3, 3, 16, 16)})
+    policy.eval()
+    space = latent_space(policy)
+    seen = []
+
+    def rollout(obs, z, inner=make_rollout_fn(policy, 2, policy.config.sampler, torch.Generator().manual_seed(0))):
+        seen.append(z.clone())
+        return inner(obs, z)
+
+    obs, goal = torch.rand(3, 16, 16), torch.rand(3, 16, 16)
+    kw = dict(horizon=2, num_samples=6, num_elites=3, iterations=2, latent_dim=32)
+    result = mpc_cem(rollout, obs, goal, generator=torch.Generator().manual_seed(1), **kw, **space.cem_kwargs(2))
+    latents = torch.cat([z.reshape(-1, 32) for z in seen] + [result.plan])
+    norms = latents.norm(dim=-1)
+    if objective == "claw":
+        assert space.name == "unit_sphere" and torch.allclose(norms, torch.ones_like(norms), atol=1e-5)
+        # Unchanged: the same plan as mpc_cem's own sphere projection with the same draws.
+        fresh = make_rollout_fn(policy, 2, policy.config.sampler, torch.Generator().manual_seed(0))
+        again = mpc_cem(fresh, obs, goal, generator=torch.Generator().manual_seed(1), **kw)
+        assert torch.equal(again.plan, result.plan)
+    elif objective == "lapo":
+        q = policy.model.lam.quantizer
+        assert space.name == "vq_codebook"
+        for g in range(q.groups):  # every sub-vector is exactly one of its group's codebook entries
+            part = latents[:, g * q.code_dim:(g + 1) * q.code_dim]
+            assert (part[:, None] - q.codebook[g][None]).abs().amax(-1).min(dim=1).values.max() == 0
+        assert not torch.allclose(norms, torch.ones_like(norms), atol=1e-3)
+    else:
+        assert space.name == "gaussian_prior"
+        first = seen[0].reshape(-1)  # the first CEM iteration draws from N(0, I), not projected
+        assert abs(float(first.std()) - 1.0) < 0.2 and abs(float(first.mean())) < 0.2
+        assert norms.std() > 0.1 and not torch.allclose(norms, torch.ones_like(norms), atol=1e-2)
+    assert space.contains(latents)

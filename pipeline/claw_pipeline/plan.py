@@ -5,8 +5,9 @@
         --lookup_dataset.repo_id=local/ninja_lookup --lookup_dataset.root=data/ninja_lookup \\
         --policy.sampler=dpmpp_2m --num_steps=9
 
-Problem k is drawn from seed `--seed + k` (planning.py); CEM searches unit-norm latents with the
-paper's settings (64 candidates, horizon 5, 5 iterations, 32 elites, execute 5, <= 20 MPC
+Problem k is drawn from seed `--seed + k` (planning.py); CEM searches the checkpoint's own latent
+space (plan_latents.py: unit-norm latents for CLAW, the N(0, I) prior for AdaWorld, LAPO's codebook
+through its quantiser) with the paper's settings (64 candidates, horizon 5, 5 iterations, 32 elites, execute 5, <= 20 MPC
 iterations, cost = pixel MSE of the imagined final frame to the goal); latents become actions by
 nearest-neighbour lookup in `--lookup_dataset` encoded by the checkpoint's LAM.
 
@@ -32,6 +33,7 @@ from lerobot.configs import parser
 from lerobot.configs.policies import PreTrainedConfig
 
 from claw_pipeline import planning
+from claw_pipeline.plan_latents import SPACES, latent_space
 
 TOOL = "claw-plan"
 # Settings that change results: a rerun into the same output_dir must match them.
@@ -121,6 +123,8 @@ class PlanConfig:
                if k not in ("policy", "lookup_dataset")}
         out["checkpoint"] = str(self.policy.pretrained_path)
         out["sampler"] = self.policy.sampler
+        out["objective"] = getattr(self.policy, "objective", "claw")
+        out["latent_space"] = SPACES.get(out["objective"])
         out["num_steps"] = self.num_steps or self.policy.num_sampling_steps
         out["lookup"] = {"repo_id": self.lookup_dataset.repo_id, "root": str(self.lookup_dataset.root),
                          "max_pairs": self.lookup_dataset.max_pairs}
@@ -217,6 +221,7 @@ def fmt_rate(s: dict) -> str:
 
 def summarise(records: list[dict], settings: dict) -> dict:
     summary = {"env": settings["env"], "problems": len(records), "settings": settings,
+               "objective": settings.get("objective"), "latent_space": settings.get("latent_space"),
                "success": f"real frame pixel MSE to the goal < {settings['success_mse']} after an executed chunk"}
     for arm in ("claw", "random"):
         rows = [r[arm] for r in records if r.get(arm)]
@@ -242,7 +247,7 @@ def solve(cfg: PlanConfig, k: int, env, policy, table, out: Path, settings: dict
         env, problem, rollout_fn, table, size, cfg.success_mse, execute=cfg.execute,
         max_iterations=cfg.max_iterations, generator=generator, on_iteration=iterations.append,
         horizon=cfg.horizon, num_samples=cfg.num_samples, num_elites=cfg.num_elites, iterations=cfg.iterations,
-        latent_dim=int(policy.config.latent_dim),
+        latent_dim=int(policy.config.latent_dim), **latent_space(policy).cem_kwargs(cfg.horizon),
     )  # fmt: skip
     record = {"problem": k, "seed": problem.seed, "redraws": problem.attempt, "start_mse": problem.start_mse,
               "problem_actions": problem.actions, "claw": claw.to_json(), "finished_at": time.time()}

@@ -1,5 +1,6 @@
 """`claw-plan`'s latent → action table: every (o_i, o_{i+s}) pair of a dataset with true actions,
-encoded by the checkpoint's LAM, stored with the s actions behind it (planning.LookupTable)."""
+encoded by the checkpoint's LAM, stored with the s actions behind it (planning.LookupTable); the
+nearest neighbour is cosine for CLAW's unit latents, euclidean for the baselines' (plan_latents.py)."""
 
 from __future__ import annotations
 
@@ -8,6 +9,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from claw_pipeline.plan_latents import latent_space
 from claw_pipeline.planning import LookupTable
 
 
@@ -51,4 +53,5 @@ def build_lookup(policy, cfg, env) -> LookupTable:
     actions = torch.as_tensor(columns[ACTION]).reshape(len(columns[ACTION]), -1)
     windows = torch.stack([actions[torch.as_tensor(starts + k)] for k in range(stride)], dim=1)  # (M, s, A)
     dtype = "int64" if env.discrete else "float32"
-    return LookupTable(latents=latents.float(), windows=windows.float(), dtype=dtype)
+    metric = latent_space(policy).metric  # cosine on CLAW's sphere, euclidean for the baselines
+    return LookupTable(latents=latents.float(), windows=windows.float(), dtype=dtype, metric=metric)

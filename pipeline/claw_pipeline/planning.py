@@ -75,14 +75,19 @@ def make_problem(env, base_seed: int, k: int, length: int, success_mse: float) -
 
 @dataclass
 class LookupTable:
-    latents: Tensor  # (M, d) unit-norm
+    latents: Tensor  # (M, d) as the LAM gives them (unit-norm for CLAW)
     windows: Tensor  # (M, s, A) the s real actions behind each latent
     dtype: str  # the dataset's action dtype
+    metric: str = "cosine"  # nearest neighbour by cosine (CLAW's sphere) or euclidean (the baselines)
 
     def actions_for(self, latents: Tensor) -> np.ndarray:
         """(k, d) planned latents -> (k, s, A) real actions."""
         flat = self.windows.reshape(len(self.windows), -1)
-        out = nearest_neighbour_actions(latents.cpu(), self.latents, flat)
+        if self.metric == "euclidean":
+            idx = torch.cdist(latents.cpu().float(), self.latents.float()).argmin(dim=-1)
+            out = flat[idx]
+        else:
+            out = nearest_neighbour_actions(latents.cpu(), self.latents, flat)
         return out.reshape(len(latents), *self.windows.shape[1:]).numpy()
 
 
