@@ -1,4 +1,4 @@
-"""LeRobot plugin for CLAW: policy types `claw` and `claw_act`, and the `claw_ur5` simulated env.
+"""LeRobot plugin for CLAW: policy types `claw`, `claw_act` and `claw_latent_bc`, and the `claw_ur5` simulated env.
 
 Every `lerobot-*` CLI imports this package at start-up (distribution-name discovery), so it imports
 only the configuration modules: registering the types must not pull in model or simulator code.
@@ -6,6 +6,7 @@ only the configuration modules: registering the types must not pull in model or 
 
 from claw_sim import env_config  # noqa: F401  (registers --env.type=claw_ur5)
 from lerobot_policy_claw import configuration_claw, configuration_claw_act  # noqa: F401  (claw, claw_act)
+from lerobot_policy_claw import configuration_claw_latent_bc  # noqa: F401  (claw_latent_bc)
 from lerobot_policy_claw.cli_checks import check_policy_path_overrides
 
 # Before LeRobot's parser: `--policy.path=<act or claw checkpoint> --policy.stage=...` gets the
