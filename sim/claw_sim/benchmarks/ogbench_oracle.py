@@ -108,7 +108,9 @@ class OGBenchSceneRecorder:
             return False  # a locked drawer (see the module docstring)
         return self.task == "any" or task == self.task
 
-    def episode(self, seed: int, max_steps: int, on_frame) -> dict:
+    def start(self, seed: int):
+        """Lays out episode `seed`'s scene with a wanted target: (observation, info, redraws, layouts).
+        The evaluation of a policy (`claw-lookup-eval`) starts from here too, without the oracle."""
         u = self.env.unwrapped
         redraws = 0
         for attempt in range(MAX_RESETS):
@@ -125,7 +127,10 @@ class OGBenchSceneRecorder:
                 break
         else:
             raise RuntimeError(f"seed {seed}: no {self.task} target in {MAX_RESETS} layouts")
-        ob = u.compute_observation() if redraws else ob
+        return (u.compute_observation() if redraws else ob), info, redraws, attempt + 1
+
+    def episode(self, seed: int, max_steps: int, on_frame) -> dict:
+        ob, info, redraws, layouts = self.start(seed)
         task = target_task(info)
         agent = self.oracles[str(info["privileged/target_task"])]
         # The oracles draw their plan's timing jitter and final arm pose from numpy's global RNG when they
@@ -145,7 +150,7 @@ class OGBenchSceneRecorder:
             if info["success"]:
                 success = True
                 break
-        return {"task": task.replace("_", " "), "steps": steps, "success": success, "redraws": redraws, "layouts": attempt + 1}
+        return {"task": task.replace("_", " "), "steps": steps, "success": success, "redraws": redraws, "layouts": layouts}
 
     def close(self) -> None:
         self.env.close()
