@@ -76,9 +76,10 @@ def test_quick_table7_resumes(quick_run):
     assert refused.returncode == 2 and "other settings" in refused.stderr
 
 
-def test_table1_is_a_clear_error(tmp_path):
-    proc = run_cli(["claw-paper-eval", "--table=1", "--preset=quick", f"--output_dir={tmp_path / 'x'}"],
+def test_bad_table_is_a_clear_error(tmp_path):
+    proc = run_cli(["claw-paper-eval", "--table=5", "--preset=quick", f"--output_dir={tmp_path / 'x'}"],
                    check=False, timeout=900)
     assert proc.returncode == 2
-    assert "claw-paper-eval: error: --table=1" in proc.stderr and "not implemented yet; see issues 12 and 13" in proc.stderr
+    assert "claw-paper-eval: error: --table=5 is not a table claw-paper-eval runs" in proc.stderr
+    assert "Traceback" not in proc.stderr
     assert not (tmp_path / "x").exists()

@@ -4,8 +4,10 @@
     claw-paper-eval --table=7 --preset=cpu --output_dir=outputs/table7 # ≤ 60 min on 2 cores (estimate)
     claw-paper-eval --table=7 --preset=gpu --output_dir=outputs/table7_gpu
     claw-paper-eval --table=7 --preset=quick --envs=procgen_jumper --output_dir=/tmp/t7j
+    claw-paper-eval --table=1 --preset=quick --envs=greedy_wood --output_dir=/tmp/t1  # latent BC + lookup
 
-Each table lives in its own module (`TABLES` below: `paper_table7.py` for Table 7) that turns the
+Each table lives in its own module (`TABLES` below: `paper_table7.py` for Table 7, `paper_table1.py`
+for Table 1: latent BC + nearest-neighbour lookup success of Random / LAPO / AdaWorld / CLAW) that turns the
 config into a stage list of public commands (claw-record-env, lerobot-train, claw-diagnose, ...) and
 the finished stages into `report.md` / `report.json` in the paper's layout with the paper's figures
 beside ours. Every stage runs through claw-demo's `StageRunner`: rerun the same command to resume
@@ -32,9 +34,9 @@ from claw_pipeline.stages import StageFailed, StageRunner, expand_bare_flags
 # `UsageError` from `Pipeline(cfg)`.
 TABLES = {
     7: ("claw_pipeline.paper_table7", "controllability: PSNR and ΔPSNR (Crafter, Procgen Climber / Jumper / Ninja)"),
+    1: ("claw_pipeline.paper_table1", "latent BC + nearest-neighbour action lookup (Crafter, OGBench Scene)"),
 }
 NOT_YET = {
-    1: "latent BC + nearest-neighbour action lookup (Crafter, OGBench Scene)",
     2: "visual planning with MPC-CEM (Crafter, Procgen Jumper / Climber / Ninja)",
 }
 
@@ -59,6 +61,8 @@ class PaperEvalConfig:
     num_samples: int | None = None
     device: str | None = None
     jobs: int | None = None
+    # Table 1 only: latent BC training steps (claw_latent_bc) per row, task and seed.
+    bc_steps: int | None = None
     # Stage names to run again even if they finished.
     redo: list[str] = field(default_factory=list)
     verbose: bool = False
