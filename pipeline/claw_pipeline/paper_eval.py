@@ -5,9 +5,11 @@
     claw-paper-eval --table=7 --preset=gpu --output_dir=outputs/table7_gpu
     claw-paper-eval --table=7 --preset=quick --envs=procgen_jumper --output_dir=/tmp/t7j
     claw-paper-eval --table=1 --preset=quick --envs=greedy_wood --output_dir=/tmp/t1  # latent BC + lookup
+    claw-paper-eval --table=2 --preset=quick --envs=procgen_jumper --output_dir=/tmp/t2j  # visual planning
 
 Each table lives in its own module (`TABLES` below: `paper_table7.py` for Table 7, `paper_table1.py`
-for Table 1: latent BC + nearest-neighbour lookup success of Random / LAPO / AdaWorld / CLAW) that turns the
+for Table 1: latent BC + nearest-neighbour lookup success of Random / LAPO / AdaWorld / CLAW, `paper_table2.py`
+for Table 2: LAPO / AdaWorld / CLAW / random-plan success rates of claw-plan) that turns the
 config into a stage list of public commands (claw-record-env, lerobot-train, claw-diagnose, ...) and
 the finished stages into `report.md` / `report.json` in the paper's layout with the paper's figures
 beside ours. Every stage runs through claw-demo's `StageRunner`: rerun the same command to resume
@@ -35,9 +37,9 @@ from claw_pipeline.stages import StageFailed, StageRunner, expand_bare_flags
 TABLES = {
     7: ("claw_pipeline.paper_table7", "controllability: PSNR and ΔPSNR (Crafter, Procgen Climber / Jumper / Ninja)"),
     1: ("claw_pipeline.paper_table1", "latent BC + nearest-neighbour action lookup (Crafter, OGBench Scene)"),
+    2: ("claw_pipeline.paper_table2", "visual planning with MPC-CEM (Crafter, Procgen Jumper / Climber / Ninja)"),
 }
 NOT_YET = {
-    2: "visual planning with MPC-CEM (Crafter, Procgen Jumper / Climber / Ninja)",
 }
 
 
@@ -61,6 +63,9 @@ class PaperEvalConfig:
     num_samples: int | None = None
     device: str | None = None
     jobs: int | None = None
+    # Table 2 only: claw-plan problems per env and row; lookup-set episodes (with actions) per env.
+    problems: int | None = None
+    lookup_episodes: int | None = None
     # Table 1 only: latent BC training steps (claw_latent_bc) per row, task and seed.
     bc_steps: int | None = None
     # Stage names to run again even if they finished.
