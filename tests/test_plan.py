@@ -307,9 +307,11 @@ def test_cem_plans_in_each_objectives_latent_space(objective):
     elif objective == "lapo":
         q = policy.model.lam.quantizer
         assert space.name == "vq_codebook"
-        for g in range(q.groups):  # every sub-vector is exactly one of its group's codebook entries
+        assert 0 < int((q.ema_count > 0).sum()) < q.ema_count.numel()  # some entries used, not all
+        for g in range(q.groups):  # every sub-vector is exactly one of its group's *used* codebook entries
             part = latents[:, g * q.code_dim:(g + 1) * q.code_dim]
-            assert (part[:, None] - q.codebook[g][None]).abs().amax(-1).min(dim=1).values.max() == 0
+            used = q.codebook[g][q.ema_count[g] > 0]
+            assert (part[:, None] - used[None]).abs().amax(-1).min(dim=1).values.max() == 0
         assert not torch.allclose(norms, torch.ones_like(norms), atol=1e-3)
     else:
         assert space.name == "gaussian_prior"

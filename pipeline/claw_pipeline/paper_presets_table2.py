@@ -66,8 +66,9 @@ PRESETS: dict[str, Table2Preset] = {
                    "--max_iterations=2", "--policy.sampler=dpmpp_2m", "--num_steps=2"),
     ),
     # The paper's CEM (64 × horizon 5 × 5 iterations, 32 elites, execute 5, ≤ 20 MPC iterations) with
-    # the 10-call sampler instead of Euler 50 (docs/model.md "Fast sampler"), 20 problems.
-    "cpu": _from_table7("cpu", lookup_episodes=10, problems=20, plan_args=("--policy.sampler=dpmpp_2m", "--num_steps=9")),
+    # a 6-call sampler instead of Euler 50 (dpmpp_2m 5 steps: +0.23 dB vs Euler 50 on the demo
+    # checkpoint, docs/model.md "Fast sampler"), 10 problems: one CLAW decision ≈ 4 CPU-s.
+    "cpu": _from_table7("cpu", lookup_episodes=10, problems=10, plan_args=("--policy.sampler=dpmpp_2m", "--num_steps=5")),
     # Everything the paper's: CEM defaults, Euler 50, 60 problems (its rates are multiples of 1/60).
     "gpu": _from_table7("gpu", lookup_episodes=50, problems=60, plan_args=("--policy.sampler=euler", "--num_steps=50")),
 }

@@ -6,12 +6,12 @@ Each model is planned in the space its world model was trained on:
   (`mpc_cem(project_to_sphere=True)`, the behaviour claw-plan always had).
 - `adaworld` (β-VAE LAM): the prior N(0, I). Samples are Gaussian and used as they are: no projection
   (the world model reads posterior means, which the KL term pulls towards the prior).
-- `lapo` (VQ LAM): the codebook. Samples are Gaussian, then the model's own quantiser maps each
-  group's sub-vector to its nearest codebook entry, so every candidate the world model sees is a
-  code pair it was trained on. The first distribution is the spread of the *used* codebook entries
-  (per dim, mean and std over the entries the EMA ever assigned; all entries if none was), so the
-  first candidates cover the codebook rather than N(0, I) (LAPO's entries live at the encoder's
-  scale, not at unit scale).
+- `lapo` (VQ LAM): the codebook. Samples are Gaussian, then the quantiser's rule maps each group's
+  sub-vector to its nearest *used* codebook entry (one the EMA ever assigned in training; entries
+  never assigned keep their random initial value and the FDM never saw them), so every candidate
+  the world model sees is a code pair it was trained on. The first distribution is the spread of
+  the used entries (per dim, their mean and std; all entries when fewer than 2 were used), so it
+  follows the codebook's scale, which is the encoder's, not unit scale.
 
 The latent → action lookup follows the same geometry: cosine nearest neighbour on the sphere (CLAW,
 unchanged), Euclidean for the baselines (magnitude is part of a Gaussian or a code latent).
@@ -54,24 +54,35 @@ class LatentSpace:
         return bool(torch.isfinite(z).all())
 
 
+def used_entries(quantizer) -> Tensor:
+    """(G, K) True where training ever assigned the entry (its EMA count is > 0); a group with none
+    used counts all of its entries."""
+    used = quantizer.ema_count > 0
+    return torch.where(used.any(-1, keepdim=True), used, torch.ones_like(used))
+
+
 def quantise_fn(quantizer) -> Callable[[Tensor], Tensor]:
-    """`lerobot_claw.vq.VectorQuantizer` applied to (..., d) samples: nearest entry per group."""
+    """The VQ quantiser's nearest-entry rule (Euclidean, per group) applied to (..., d) samples,
+    restricted to the used entries: the codes the FDM was trained on."""
+    used = used_entries(quantizer)
+
     def project(z: Tensor) -> Tensor:
-        flat = z.reshape(-1, z.shape[-1])
+        flat = z.reshape(-1, z.shape[-1]).to(quantizer.codebook.device).float()
         with torch.no_grad():
-            q = quantizer.lookup(quantizer.indices(flat.to(quantizer.codebook.device)))
+            x = flat.view(len(flat), quantizer.groups, quantizer.code_dim).transpose(0, 1)  # (G, N, d)
+            dist = torch.cdist(x, quantizer.codebook.float()).masked_fill(~used[:, None, :], float("inf"))
+            q = quantizer.lookup(dist.argmin(dim=-1).transpose(0, 1))  # (N, G) -> (N, latent_dim)
         return q.to(z.device, z.dtype).reshape(z.shape)
     return project
 
 
 def codebook_spread(quantizer) -> tuple[Tensor, Tensor]:
     """Per latent dim, the mean and std over each group's used codebook entries (all if none used)."""
-    means, stds = [], []
+    means, stds, used = [], [], used_entries(quantizer)
     for g in range(quantizer.groups):
         entries = quantizer.codebook[g].float()  # (K, code_dim)
-        used = quantizer.ema_count[g] > 0
-        if int(used.sum()) >= 2:
-            entries = entries[used]
+        if int(used[g].sum()) >= 2:
+            entries = entries[used[g]]
         means.append(entries.mean(0))
         stds.append(entries.std(0, unbiased=False))
     return torch.cat(means).cpu(), torch.cat(stds).cpu()
