@@ -130,11 +130,19 @@ def latent_bc_actor(cfg: LookupEvalConfig, env):
     print(f"[{TOOL}] lookup table: {len(table.latents)} latents of {cfg.lookup_dataset.root} "
           f"(stride {table.windows.shape[1]})", flush=True)
 
-    def act(frame: np.ndarray, rng) -> np.ndarray:
+    def predict(frame: np.ndarray) -> torch.Tensor:
         image = torch.from_numpy(np.ascontiguousarray(frame)).permute(2, 0, 1).float() / 255.0
         with torch.no_grad():
-            z = post(bc.select_action(pre({key: image})))
-        return table.actions_for(z.reshape(1, -1).float())[0]  # (s, A)
+            return post(bc.select_action(pre({key: image})))
+
+    return lookup_actor(predict, table)
+
+
+def lookup_actor(predict, table):
+    """act(frame, rng) -> (s, A): the true actions behind the lookup latent nearest to predict(frame)."""
+    def act(frame: np.ndarray, rng) -> np.ndarray:
+        z = predict(frame)
+        return table.actions_for(z.reshape(1, -1).float())[0]
 
     return act
 

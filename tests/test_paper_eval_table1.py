@@ -1,0 +1,91 @@
+"""`claw-paper-eval --table=1 --preset=quick` end to end on one task (every real command), then resume."""
+
+from __future__ import annotations
+
+import json
+import math
+import re
+
+import pytest
+
+from claw_pipeline.paper_presets_table1 import EVAL_SEED, TABLE1_LAM_ROWS, TABLE1_ROWS, get_table1_preset
+from claw_pipeline.paper_report_table1 import PAPER_TABLE1
+from conftest import run_cli
+
+TASK = "greedy_wood"
+COLUMNS = ("greedy_wood", "greedy_wood_mean")
+PRESET = get_table1_preset("quick")
+# Two recordings (LAM video = Greedy Wood expert video, lookup set), the Random evaluation, and per
+# LAM row and seed: train the LAM, relabel, train BC, evaluate.
+N_STAGES = 3 + 4 * len(TABLE1_LAM_ROWS) * len(PRESET.seeds)
+CMD = ["claw-paper-eval", "--table=1", "--preset=quick", f"--envs={TASK}"]
+
+
+@pytest.fixture(scope="module")
+def quick_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("paper_eval_t1") / "t1"
+    proc = run_cli([*CMD, f"--output_dir={out}"], timeout=1800)
+    return out, proc
+
+
+def eval_dir(out, row, seed):
+    return out / "evals" / (f"random_{TASK}" if row == "random" else f"{row}_{TASK}_s{seed}")
+
+
+@pytest.mark.slow
+def test_quick_table1_has_every_cell_measured(quick_run):
+    out, proc = quick_run
+    report = json.loads((out / "report.json").read_text())
+    assert report["table"] == 1 and report["tasks"] == [TASK] and report["rows"] == list(TABLE1_ROWS)
+    assert report["columns"] == list(COLUMNS) and report["episodes"] == PRESET.eval_episodes
+    for row in TABLE1_ROWS:
+        seeds = [0] if row == "random" else list(PRESET.seeds)
+        on_disk = [json.loads((eval_dir(out, row, s) / "summary.json").read_text()) for s in seeds]
+        for seed, d in zip(seeds, on_disk, strict=True):
+            episodes = [json.loads(x) for x in (eval_dir(out, row, seed) / "results.jsonl").read_text().splitlines()]
+            assert [e["seed"] for e in episodes] == [EVAL_SEED + i for i in range(PRESET.eval_episodes)]
+            assert d["success"]["successes"] == sum(e["success"] for e in episodes)
+            assert d["settings"]["random"] == (row == "random") and d["settings"]["max_steps"] == PRESET.eval_max_steps["crafter"]
+        success, wood = report["cells"][row]["greedy_wood"], report["cells"][row]["greedy_wood_mean"]
+        # Measured: each seed's figure is the one its claw-lookup-eval run wrote.
+        assert success["scores"] == [100.0 * d["success"]["success_rate"] for d in on_disk]
+        assert wood["scores"] == [d["wood"]["mean"] for d in on_disk]
+        for cell in (success, wood):
+            assert cell["n"] == len(seeds) and all(math.isfinite(x) for x in cell["scores"])
+        assert report["paper"][row] == {c: PAPER_TABLE1[row][c] for c in COLUMNS}
+        if row != "random":  # the BC policy was trained on this row's latents, looked up through this LAM
+            s = on_disk[0]["settings"]
+            assert f"/lam_{row}_crafter_s" in s["lam"] and f"/bc_{row}_{TASK}_s" in s["policy"]
+            relabel = json.loads((out / "datasets" / f"latents_{row}_{TASK}_s{seeds[0]}" / "meta" / "claw_relabel.json").read_text())
+            assert relabel["lam"]["config"]["objective"] == row
+            assert relabel["latent_unit_norm"] == (row == "claw")
+            bc = json.loads((out / "train" / f"bc_{row}_{TASK}_s{seeds[0]}" / "checkpoints/last/pretrained_model/config.json").read_text())
+            assert bc["type"] == "claw_latent_bc" and bc["unit_norm"] == (row == "claw")
+    assert all(st["status"] == "ran" for st in report["stages"]) and len(report["stages"]) == N_STAGES
+    md = (out / "report.md").read_text()
+    table = md.split("## Table 1")[1].split("###")[0]
+    assert "| Method | Crafter Wood Harvest (%) | Crafter Avg. Wood |" in table
+    for row, title in (("random", "Random"), ("lapo", "LAPO"), ("adaworld", "AdaWorld"), ("claw", "CLAW")):
+        paper = PAPER_TABLE1[row]
+        assert f"| {title} (paper) | {paper['greedy_wood']:.1f} | {paper['greedy_wood_mean']:.2f} |" in table
+        ours = report["cells"][row]
+        assert f"| {title} (ours) | {ours['greedy_wood']['mean']:.1f}" in table
+    assert "### Per seed" in md and "### Stages" in md and "## Table 1" in proc.stdout
+
+
+@pytest.mark.slow
+def test_quick_table1_resumes(quick_run):
+    out, _ = quick_run
+    first = json.loads((out / "report.json").read_text())
+    again = run_cli([*CMD, f"--output_dir={out}"], timeout=900)
+    report = json.loads((out / "report.json").read_text())
+    assert all(st["status"] == "skipped" for st in report["stages"])
+    assert len(re.findall(r"\] .* \.\.\. skipped", again.stdout)) == N_STAGES
+    assert report["cells"] == first["cells"]
+    refused = run_cli([*CMD, "--bc_steps=3", f"--output_dir={out}"], check=False, timeout=900)
+    assert refused.returncode == 2 and "other settings" in refused.stderr
+
+
+def test_bad_table1_flags_are_clear_errors(tmp_path):
+    proc = run_cli([*CMD[:3], "--envs=procgen_jumper", f"--output_dir={tmp_path / 'x'}"], check=False, timeout=900)
+    assert proc.returncode == 2 and "Table 1 takes tasks" in proc.stderr and not (tmp_path / "x").exists()
