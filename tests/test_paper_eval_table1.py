@@ -89,3 +89,22 @@ def test_quick_table1_resumes(quick_run):
 def test_bad_table1_flags_are_clear_errors(tmp_path):
     proc = run_cli([*CMD[:3], "--envs=procgen_jumper", f"--output_dir={tmp_path / 'x'}"], check=False, timeout=900)
     assert proc.returncode == 2 and "Table 1 takes tasks" in proc.stderr and not (tmp_path / "x").exists()
+
+
+def test_dry_run_builds_the_stages_of_any_task_subset(tmp_path):
+    """Crafter's lookup set serves both its tasks and is recorded from the long Greedy Wood play, even
+    when only Single Wood is asked for; every OGBench task has its own expert video and lookup set."""
+    proc = run_cli([*CMD[:3], "--envs=single_wood,open_drawer", "--dry_run", f"--output_dir={tmp_path / 'x'}"],
+                   timeout=900)
+    names = re.findall(r"^\[\d+/(\d+)\] (\S+):", proc.stdout, flags=re.M)
+    stages = [n for _, n in names]
+    assert {total for total, _ in names} == {str(len(stages))}
+    assert [n for n in stages if n.startswith("record_")] == [
+        "record_lam_crafter", "record_lam_ogbench_scene", "record_expert_single_wood", "record_expert_open_drawer",
+        "record_lookup_crafter", "record_lookup_open_drawer"]
+    assert len(stages) == 6 + 2 + 2 * len(TABLE1_LAM_ROWS) * len(PRESET.seeds) + 3 * 2 * len(TABLE1_LAM_ROWS) * len(PRESET.seeds)
+    assert not any("greedy_wood" in n for n in stages)
+    lookup = proc.stdout.split("record_lookup_crafter:")[1].split("\n[")[0]
+    assert "--mode=lookup" in lookup and "--task=greedy_wood" in lookup
+    ogbench = proc.stdout.split("record_lookup_open_drawer:")[1].split("\n[")[0]
+    assert "--task=open_drawer" in ogbench and "--render=flat" in ogbench and not (tmp_path / "x").exists()

@@ -145,13 +145,16 @@ class Table1Pipeline:
                 n = p.expert_episodes[t]
                 s.append(Stage(f"record_expert_{t}", f"record {n} expert episodes ({t}, seeds from {EXPERT_SEED})", root,
                                self._record(TASKS[t], t, "train", repo, root, n, EXPERT_SEED), check=dataset_check(root)))
-        for key in dict.fromkeys(lookup_key(t) for t in self.tasks):
-            env = "crafter" if key == "crafter" else "ogbench_scene"
-            t = "greedy_wood" if key == "crafter" else key
+        first_task: dict[str, str] = {}
+        for t in self.tasks:
+            first_task.setdefault(lookup_key(t), t)
+        for key, t in first_task.items():
+            env = TASKS[t]
+            played = "greedy_wood" if env == "crafter" else t  # Crafter's set: the expert's long play, for both tasks
             repo, root = self.lookup_sets[t]
             n = p.lookup_episodes[env]
             s.append(Stage(f"record_lookup_{key}", f"record the {key} lookup set ({n} episodes with actions, seeds from "
-                           f"{LOOKUP_SEED})", root, self._record(env, t, "lookup", repo, root, n, LOOKUP_SEED),
+                           f"{LOOKUP_SEED})", root, self._record(env, played, "lookup", repo, root, n, LOOKUP_SEED),
                            check=dataset_check(root)))
         for t in self.tasks:
             out = self.evals["random"][t][0] / "summary.json"
