@@ -94,6 +94,25 @@ def test_cli_plays_writes_and_resumes(lookup_set, checkpoints, tmp_path):
     assert wrong.returncode == 2 and "is a 'claw' checkpoint; claw-lookup-eval needs a claw_latent_bc one" in wrong.stderr
 
 
+def test_cli_refuses_a_lam_other_than_the_one_that_labelled_the_policy(lookup_set, checkpoints, tmp_path):
+    import shutil
+
+    (repo_id, root), (lam, bc) = lookup_set, checkpoints
+    policy, data = tmp_path / "bc", tmp_path / "latents"
+    shutil.copytree(bc, policy)
+    (policy / "train_config.json").write_text(json.dumps({"dataset": {"root": str(data)}}))
+    (data / "meta").mkdir(parents=True)
+    args = ["claw-lookup-eval", f"--policy.path={policy}", f"--lam.path={lam}", f"--lookup_dataset.repo_id={repo_id}",
+            f"--lookup_dataset.root={root}", "--task=greedy_wood", "--max_steps=2", "--episodes=1"]
+    (data / "meta" / "claw_relabel.json").write_text(json.dumps({"lam": {"sha256": "0" * 64, "path": "/elsewhere"}}))
+    refused = run_cli([*args, f"--output_dir={tmp_path / 'a'}"], check=False)
+    assert refused.returncode == 2 and "was trained on latents of another LAM (/elsewhere" in refused.stderr
+    from claw_dataset_tools.lam_checkpoint import checkpoint_identity
+
+    (data / "meta" / "claw_relabel.json").write_text(json.dumps({"lam": checkpoint_identity(str(lam))}))
+    run_cli([*args, f"--output_dir={tmp_path / 'b'}"])
+
+
 def test_single_wood_scores_what_the_recorder_records():
     """The scripted expert played through the task env gives the recorder's episode: same steps, one wood."""
     from claw_sim.benchmarks.crafter_expert import CrafterRecorder, WoodExpert

@@ -76,6 +76,7 @@ class LookupEvalConfig:
             found = json.loads((Path(ref.path) / "config.json").read_text()).get("type")
             if found != kind:
                 raise ValueError(f"{flag}={ref.path} is a {found!r} checkpoint; {TOOL} needs a {kind} one there")
+        check_same_lam(Path(self.policy.path), Path(self.lam.path))
         if self.lookup_dataset.repo_id is None or self.lookup_dataset.root is None:
             raise ValueError("--lookup_dataset.repo_id and --lookup_dataset.root are required: a dataset of the task "
                              f"with the true action (claw-record-env --env={TASKS[self.task]} --mode=lookup)")
@@ -89,6 +90,25 @@ class LookupEvalConfig:
                                                   "root": str(Path(self.lookup_dataset.root).resolve()),
                                                   "max_pairs": self.lookup_dataset.max_pairs}
         return out
+
+
+def check_same_lam(policy: Path, lam: Path) -> None:
+    """The lookup must speak the latents the policy learnt: when the policy's training dataset is a
+    claw-relabel output (train_config.json → dataset root → meta/claw_relabel.json), its LAM's
+    weights must be --lam.path's."""
+    from claw_dataset_tools.lam_checkpoint import checkpoint_identity
+
+    train_config = policy / "train_config.json"
+    if not train_config.is_file():
+        return
+    root = (json.loads(train_config.read_text()).get("dataset") or {}).get("root")
+    meta = Path(root) / "meta" / "claw_relabel.json" if root else None
+    if meta is None or not meta.is_file():
+        return
+    labelled = json.loads(meta.read_text()).get("lam", {})
+    if labelled.get("sha256") != checkpoint_identity(str(lam))["sha256"]:
+        raise ValueError(f"--policy.path={policy} was trained on latents of another LAM ({labelled.get('path')}, per "
+                         f"{meta}) than --lam.path={lam}: give the LAM that relabelled its training data")
 
 
 def load_done(out: Path, settings: dict) -> list[dict]:
