@@ -19,6 +19,13 @@ class UsageError(ValueError):
     """A bad flag: printed as `claw-paper-eval: error: ...`, exit 2."""
 
 
+def require_positive(preset, names) -> None:
+    """Every named size of the resolved preset is at least 1, or the flag that set it is a usage error."""
+    for name in names:
+        if getattr(preset, name) < 1:
+            raise UsageError(f"--{name}={getattr(preset, name)} must be at least 1")
+
+
 def dataset_check(root: Path):
     def check() -> None:
         info = Path(root) / "meta" / "info.json"

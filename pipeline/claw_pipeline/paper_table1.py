@@ -18,7 +18,7 @@ from claw_pipeline.paper_presets_table1 import (
     EVAL_SEED, EXPERT_SEED, LAM_SEED, LOOKUP_SEED, TABLE1_LAM_ROWS, TABLE1_TASKS, Table1Preset, get_table1_preset,
 )
 from claw_pipeline.paper_report_table1 import build_table1, read_lookup_summary, render_table1
-from claw_pipeline.paper_stages import CKPT, UsageError, ckpt_check, dataset_check, json_check
+from claw_pipeline.paper_stages import CKPT, UsageError, ckpt_check, dataset_check, json_check, require_positive
 from claw_pipeline.paper_tables import dataset_summary
 from claw_pipeline.stages import Stage, cli
 
@@ -55,9 +55,8 @@ def resolve(cfg) -> Table1Preset:
         p = p.with_overrides(lookup_episodes={env: lookup for env in p.lookup_episodes})
         if lookup < 1:
             raise UsageError(f"--lookup_episodes={lookup} must be at least 1")
-    for name in ("train_episodes", "crafter_train_episodes", "eval_episodes", "claw_steps", "batch_size", "bc_steps", "jobs"):
-        if getattr(p, name) < 1:
-            raise UsageError(f"--{name}={getattr(p, name)} must be at least 1")
+    require_positive(p, ("train_episodes", "crafter_train_episodes", "eval_episodes", "claw_steps", "batch_size",
+                         "bc_steps", "jobs"))
     if len(set(p.seeds)) != len(p.seeds):
         raise UsageError(f"--seeds={list(p.seeds)} repeats a seed")
     return p

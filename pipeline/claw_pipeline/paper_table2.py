@@ -14,7 +14,7 @@ from pathlib import Path
 
 from claw_pipeline.paper_presets_table2 import (LOOKUP_SEED, PLAN_SEED, TABLE2_ENVS, TABLE2_ROWS, TRAIN_SEED,
                                                 Table2Preset, get_table2_preset)
-from claw_pipeline.paper_stages import CKPT, UsageError, ckpt_check, dataset_check, json_check
+from claw_pipeline.paper_stages import CKPT, UsageError, ckpt_check, dataset_check, json_check, require_positive
 from claw_pipeline.paper_tables import dataset_summary
 from claw_pipeline.paper_tables2 import build_table2, read_plan_summary, render_table2
 from claw_pipeline.stages import Stage, cli
@@ -43,10 +43,8 @@ def resolve(cfg) -> Table2Preset:
                          claw_steps=cfg.claw_steps, batch_size=cfg.batch_size, device=cfg.device, jobs=cfg.jobs,
                          seed=seeds[0] if seeds else None, problems=getattr(cfg, "problems", None),
                          lookup_episodes=getattr(cfg, "lookup_episodes", None))
-    for name in ("train_episodes", "crafter_train_episodes", "lookup_episodes", "claw_steps", "batch_size",
-                 "problems", "jobs"):
-        if getattr(p, name) < 1:
-            raise UsageError(f"--{name}={getattr(p, name)} must be at least 1")
+    require_positive(p, ("train_episodes", "crafter_train_episodes", "lookup_episodes", "claw_steps", "batch_size",
+                         "problems", "jobs"))
     return p
 
 

@@ -11,7 +11,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from claw_pipeline.paper_presets import EVAL_SEED, TABLE7_ENVS, TABLE7_ROWS, TRAIN_SEED, Table7Preset, get_table7_preset
-from claw_pipeline.paper_stages import CKPT, UsageError, ckpt_check, dataset_check, json_check
+from claw_pipeline.paper_stages import CKPT, UsageError, ckpt_check, dataset_check, json_check, require_positive
 from claw_pipeline.paper_tables import build_table7, dataset_summary, read_diagnostics, render_table7
 from claw_pipeline.stages import Stage, cli
 
@@ -32,9 +32,8 @@ def resolve(cfg) -> Table7Preset:
                          eval_episodes=cfg.eval_episodes, claw_steps=cfg.claw_steps, batch_size=cfg.batch_size,
                          num_samples=cfg.num_samples, device=cfg.device, jobs=cfg.jobs,
                          seeds=tuple(cfg.seeds) if cfg.seeds else None)
-    for name in ("train_episodes", "crafter_train_episodes", "eval_episodes", "claw_steps", "batch_size", "num_samples", "jobs"):
-        if getattr(p, name) < 1:
-            raise UsageError(f"--{name}={getattr(p, name)} must be at least 1")
+    require_positive(p, ("train_episodes", "crafter_train_episodes", "eval_episodes", "claw_steps", "batch_size",
+                         "num_samples", "jobs"))
     if len(set(p.seeds)) != len(p.seeds):
         raise UsageError(f"--seeds={list(p.seeds)} repeats a seed")
     return p
