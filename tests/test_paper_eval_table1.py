@@ -89,6 +89,8 @@ def test_quick_table1_resumes(quick_run):
 def test_bad_table1_flags_are_clear_errors(tmp_path):
     proc = run_cli([*CMD[:3], "--envs=procgen_jumper", f"--output_dir={tmp_path / 'x'}"], check=False, timeout=900)
     assert proc.returncode == 2 and "Table 1 takes tasks" in proc.stderr and not (tmp_path / "x").exists()
+    proc = run_cli([*CMD[:3], "--baseline_seeds=[1]", f"--output_dir={tmp_path / 'x'}"], check=False, timeout=900)
+    assert proc.returncode == 2 and "--baseline_seeds: not a setting of --table=1" in proc.stderr
 
 
 def test_dry_run_builds_the_stages_of_any_task_subset(tmp_path):

@@ -101,3 +101,5 @@ def test_table2_dry_run_and_bad_flags(tmp_path):
     assert bad.returncode == 2 and "claw-paper-eval: error: --seeds" in bad.stderr
     bad = run_cli(_args(tmp_path / "y", "--envs=ogbench_scene"), check=False, timeout=300)
     assert bad.returncode == 2 and "non-empty subset" in bad.stderr
+    bad = run_cli(_args(tmp_path / "y", "--baseline_seeds=[1]"), check=False, timeout=300)
+    assert bad.returncode == 2 and "--baseline_seeds: not a setting of --table=2" in bad.stderr

@@ -60,6 +60,8 @@ class PaperEvalConfig:
     claw_steps: int | None = None
     batch_size: int | None = None
     seeds: list[int] | None = None
+    # Table 7 only: the lerobot-train seeds of the LAPO and AdaWorld rows (`--seeds` is CLAW's and No-Adv's).
+    baseline_seeds: list[int] | None = None
     num_samples: int | None = None
     device: str | None = None
     jobs: int | None = None

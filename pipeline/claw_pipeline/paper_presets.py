@@ -13,8 +13,19 @@ from dataclasses import dataclass, replace
 
 # Table 7's columns, in the paper's order.
 TABLE7_ENVS = ("crafter", "procgen_climber", "procgen_jumper", "procgen_ninja")
-# Table 7's rows: the policy flags that make each (the only difference between them).
-TABLE7_ROWS = {"claw": ("--policy.adversarial=true",), "claw_no_adv": ("--policy.adversarial=false",)}
+# Table 7's rows: the policy flags that make each (the only difference between them). The paper's
+# Table 7 has the two CLAW rows; LAPO (deterministic FDM) and AdaWorld (diffusion world model on its
+# frozen stage-1 β-VAE LAM, `--policy.lam_path`) are the baselines that have a world model to score.
+TABLE7_ROWS = {
+    "claw": ("--policy.adversarial=true",),
+    "claw_no_adv": ("--policy.adversarial=false",),
+    "lapo": ("--policy.objective=lapo",),
+    "adaworld": ("--policy.objective=adaworld",),
+}
+# The rows the paper's Table 7 has (their figures are printed beside ours; CLAW vs No-Adv is tested).
+TABLE7_PAPER_ROWS = ("claw", "claw_no_adv")
+# Rows trained on the preset's `baseline_seeds` instead of its `seeds`.
+TABLE7_BASELINE_ROWS = ("lapo", "adaworld")
 # Episode i of the training video is played from seed TRAIN_SEED + i, of the held-out video from
 # EVAL_SEED + i (claw-record-env --seed): other Procgen levels, other Crafter worlds.
 TRAIN_SEED = 0
@@ -32,6 +43,7 @@ class Table7Preset:
     batch_size: int
     claw_args: tuple[str, ...]
     seeds: tuple[int, ...]  # lerobot-train seeds: every cell is their mean, the spread is across them
+    baseline_seeds: tuple[int, ...]  # the same for the LAPO and AdaWorld rows (fewer at cpu: time)
     num_samples: int  # claw-diagnose clips per checkpoint
     device: str = "cpu"
     jobs: int = 2
@@ -61,7 +73,7 @@ PRESETS: dict[str, Table7Preset] = {
                    "--policy.lam_heads=2", "--policy.wm_dim=32", "--policy.wm_depth=2", "--policy.wm_heads=2",
                    "--policy.num_action_tokens=2", "--policy.num_sampling_steps=4", "--policy.diagnostics_freq=0",
                    *_RECIPE),
-        seeds=(1000, 1001), num_samples=8,
+        seeds=(1000, 1001), baseline_seeds=(1000,), num_samples=8,
     ),
     "cpu": Table7Preset(
         name="cpu", train_episodes=40, crafter_train_episodes=30, eval_episodes=8, max_steps=None,
@@ -70,12 +82,12 @@ PRESETS: dict[str, Table7Preset] = {
                    "--policy.wm_dim=64", "--policy.wm_depth=2", "--policy.num_action_tokens=2",
                    "--policy.optimizer_lr=2e-3", "--policy.optimizer_betas=[0.9,0.99]",
                    "--policy.num_sampling_steps=20", "--policy.diagnostics_freq=0", *_RECIPE),
-        seeds=(1000, 1001), num_samples=64,
+        seeds=(1000, 1001), baseline_seeds=(1000,), num_samples=64,
     ),
     "gpu": Table7Preset(
         name="gpu", train_episodes=500, crafter_train_episodes=215, eval_episodes=50, max_steps=None,
         claw_steps=100_000, batch_size=128, claw_args=("--policy.preset=paper",),
-        seeds=(1000, 1001, 1002), num_samples=256, device="cuda", jobs=1,
+        seeds=(1000, 1001, 1002), baseline_seeds=(1000, 1001, 1002), num_samples=256, device="cuda", jobs=1,
     ),
 }
 

@@ -11,8 +11,33 @@ import json
 from pathlib import Path
 from typing import Any
 
+from claw_pipeline.stages import cli
+
 CKPT = Path("checkpoints/last/pretrained_model")
 RUN_FILE = "paper_eval_run.json"
+
+
+def record_command(env: str, mode: str, repo: str, root: Path, episodes: int, seed: int, *extra: str) -> list[str]:
+    """`claw-record-env` of `episodes` episodes (episode i from seed `seed` + i) into `root`."""
+    return [cli("claw-record-env"), f"--env={env}", f"--mode={mode}", *extra, f"--episodes={episodes}",
+            f"--seed={seed}", f"--repo_id={repo}", f"--root={root}"]
+
+
+def train_options(out: Path, steps: int, batch: int, seed: int, device: str) -> list[str]:
+    """The `lerobot-train` options every table's training shares: one checkpoint at the end, no Hub, no W&B."""
+    return [f"--output_dir={out}", f"--steps={steps}", f"--batch_size={batch}", f"--save_freq={steps}",
+            f"--log_freq={max(1, min(100, steps // 10))}", "--num_workers=0", f"--seed={seed}",
+            f"--policy.device={device}", "--policy.push_to_hub=false", "--wandb.enable=false"]
+
+
+def lam_run_flags(run: str, rows: dict[str, tuple[str, ...]], adaworld_s1_ckpt: Path | None = None) -> list[str]:
+    """The policy flags of one training run: a row's own, or AdaWorld's two stages (`adaworld_s1`, the
+    β-VAE LAM with its deterministic decoder; `adaworld`, the diffusion world model on that frozen LAM)."""
+    if run == "adaworld_s1":
+        return list(rows["adaworld"])
+    if run == "adaworld":
+        return [*rows["adaworld"], f"--policy.lam_path={adaworld_s1_ckpt}"]
+    return list(rows[run])
 
 
 class UsageError(ValueError):

@@ -18,7 +18,16 @@ from claw_pipeline.paper_presets_table1 import (
     EVAL_SEED, EXPERT_SEED, LAM_SEED, LOOKUP_SEED, TABLE1_LAM_ROWS, TABLE1_TASKS, Table1Preset, get_table1_preset,
 )
 from claw_pipeline.paper_report_table1 import build_table1, read_lookup_summary, render_table1
-from claw_pipeline.paper_stages import CKPT, UsageError, ckpt_check, dataset_check, json_check, require_positive
+from claw_pipeline.paper_stages import (
+    CKPT,
+    UsageError,
+    ckpt_check,
+    dataset_check,
+    json_check,
+    record_command,
+    require_positive,
+    train_options,
+)
 from claw_pipeline.paper_tables import dataset_summary
 from claw_pipeline.stages import Stage, cli
 
@@ -46,6 +55,9 @@ def resolve(cfg) -> Table1Preset:
         p = get_table1_preset(cfg.preset)
     except ValueError as exc:
         raise UsageError(str(exc)) from None
+    if getattr(cfg, "baseline_seeds", None) is not None:
+        raise UsageError("--baseline_seeds: not a setting of --table=1 (Table 7's; Table 1 trains every row on "
+                         "--seeds); drop it")
     p = p.with_overrides(train_episodes=cfg.train_episodes, crafter_train_episodes=cfg.crafter_train_episodes,
                          eval_episodes=cfg.eval_episodes, claw_steps=cfg.claw_steps, batch_size=cfg.batch_size,
                          bc_steps=getattr(cfg, "bc_steps", None), device=cfg.device, jobs=cfg.jobs,
@@ -88,15 +100,12 @@ class Table1Pipeline:
     # -- commands -------------------------------------------------------------------------------------------
     def _record(self, env: str, task: str, mode: str, repo: str, root: Path, episodes: int, seed: int) -> list[str]:
         p = self.p
-        return [cli("claw-record-env"), f"--env={env}", f"--mode={mode}", f"--task={task}", f"--episodes={episodes}",
-                f"--seed={seed}", f"--repo_id={repo}", f"--root={root}",
-                *([f"--max_steps={p.record_max_steps}"] if p.record_max_steps else []),
-                *([f"--render={p.render}"] if env == "ogbench_scene" else [])]
+        return record_command(env, mode, repo, root, episodes, seed, f"--task={task}",
+                              *([f"--max_steps={p.record_max_steps}"] if p.record_max_steps else []),
+                              *([f"--render={p.render}"] if env == "ogbench_scene" else []))
 
     def _train_common(self, out: Path, steps: int, batch: int, seed: int) -> list[str]:
-        return [f"--output_dir={out}", f"--steps={steps}", f"--batch_size={batch}", f"--save_freq={steps}",
-                f"--log_freq={max(1, min(100, steps // 10))}", "--num_workers=0", f"--seed={seed}",
-                f"--policy.device={self.p.device}", "--policy.push_to_hub=false", "--wandb.enable=false"]
+        return train_options(out, steps, batch, seed, self.p.device)
 
     def _train_lam(self, row: str, env: str, seed: int) -> list[str]:
         repo, root = self.lam_data[env]

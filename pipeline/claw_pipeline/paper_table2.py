@@ -14,13 +14,23 @@ from pathlib import Path
 
 from claw_pipeline.paper_presets_table2 import (LOOKUP_SEED, PLAN_SEED, TABLE2_ENVS, TABLE2_ROWS, TRAIN_SEED,
                                                 Table2Preset, get_table2_preset)
-from claw_pipeline.paper_stages import CKPT, UsageError, ckpt_check, dataset_check, json_check, require_positive
+from claw_pipeline.paper_stages import (
+    CKPT,
+    UsageError,
+    ckpt_check,
+    dataset_check,
+    json_check,
+    lam_run_flags,
+    record_command,
+    require_positive,
+    train_options,
+)
 from claw_pipeline.paper_tables import dataset_summary
 from claw_pipeline.paper_tables2 import build_table2, read_plan_summary, render_table2
 from claw_pipeline.stages import Stage, cli
 
 TITLE = "visual planning with MPC-CEM (Crafter, Procgen Jumper / Climber / Ninja)"
-NOT_FLAGS = ("eval_episodes", "num_samples")  # Table 7's flags that Table 2 has no use for
+NOT_FLAGS = ("eval_episodes", "num_samples", "baseline_seeds")  # Table 7's flags that Table 2 has no use for
 
 
 def resolve(cfg) -> Table2Preset:
@@ -63,24 +73,17 @@ class Table2Pipeline:
         self.plans = {r: {e: self.root / "plans" / f"{r}_{e}" for e in self.envs} for r in TABLE2_ROWS}
 
     def _record(self, env: str, mode: str, repo: str, root: Path, episodes: int, seed: int) -> list[str]:
-        return [cli("claw-record-env"), f"--env={env}", f"--mode={mode}", f"--episodes={episodes}", f"--seed={seed}",
-                f"--repo_id={repo}", f"--root={root}", *([f"--max_steps={self.p.max_steps}"] if self.p.max_steps else [])]
+        return record_command(env, mode, repo, root, episodes, seed,
+                              *([f"--max_steps={self.p.max_steps}"] if self.p.max_steps else []))
 
     def _train(self, run: str, env: str) -> list[str]:
         out, (repo, root), p = self.runs[run][env], self.train_data[env], self.p
-        if run == "adaworld_s1":
-            flags = list(TABLE2_ROWS["adaworld"])
-        elif run == "adaworld":
-            flags = [*TABLE2_ROWS["adaworld"], f"--policy.lam_path={self.runs['adaworld_s1'][env] / CKPT}"]
-        else:
-            flags = list(TABLE2_ROWS[run])
+        flags = lam_run_flags(run, TABLE2_ROWS, self.runs["adaworld_s1"][env] / CKPT)
         if run == "claw":
             flags.append(f"--policy.adversarial_steps={p.claw_steps}")  # δ reaches its cap at the end (Table 7)
         return [cli("lerobot-train"), "--policy.type=claw", *p.claw_args, *flags,
-                f"--dataset.repo_id={repo}", f"--dataset.root={root}", f"--output_dir={out}", f"--steps={p.claw_steps}",
-                f"--batch_size={p.batch_size}", f"--save_freq={p.claw_steps}",
-                f"--log_freq={max(1, min(100, p.claw_steps // 10))}", "--num_workers=0", f"--seed={p.seed}",
-                f"--policy.device={p.device}", "--policy.push_to_hub=false", "--wandb.enable=false"]
+                f"--dataset.repo_id={repo}", f"--dataset.root={root}",
+                *train_options(out, p.claw_steps, p.batch_size, p.seed, p.device)]
 
     def _plan(self, row: str, env: str) -> list[str]:
         repo, root = self.lookup_data[env]

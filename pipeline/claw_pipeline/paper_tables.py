@@ -3,7 +3,8 @@
 Table 7 (paper supplement "Controllability", `tab:psnr`): PSNR and Δ_t PSNR of CLAW and CLAW No-Adv
 on Crafter and Procgen Climber / Jumper / Ninja. Ours are claw-diagnose's `psnr_rollout` and
 `delta_psnr` (= psnr_rollout − psnr_random, docs/claw.md) on held-out episodes; each cell is the
-mean over the lerobot-train seeds, with their sample std and SEM.
+mean over the lerobot-train seeds, with their sample std and SEM. Our table adds the LAPO and
+AdaWorld rows (the paper has none for Table 7), on their own seeds.
 """
 
 from __future__ import annotations
@@ -13,7 +14,7 @@ import math
 from pathlib import Path
 from typing import Any
 
-from claw_pipeline.paper_presets import TABLE7_ENVS, TABLE7_ROWS
+from claw_pipeline.paper_presets import TABLE7_ENVS, TABLE7_PAPER_ROWS, TABLE7_ROWS
 from claw_pipeline.report import summarise, welch_t_test
 
 # Copied from the paper's tex, Table `tab:psnr` (dB).
@@ -34,7 +35,7 @@ PAPER_TABLE7 = {
 # The paper's training data per env (frames): 500 Procgen videos ≈ 70k frames per game, Crafter 62k.
 PAPER_FRAMES = {"crafter": 62_000, "procgen_climber": 70_000, "procgen_jumper": 70_000, "procgen_ninja": 70_000}
 ENV_TITLES = {"crafter": "Crafter", "procgen_climber": "Climber", "procgen_jumper": "Jumper", "procgen_ninja": "Ninja"}
-ROW_TITLES = {"claw": "CLAW", "claw_no_adv": "CLAW No-Adv"}
+ROW_TITLES = {"claw": "CLAW", "claw_no_adv": "CLAW No-Adv", "lapo": "LAPO", "adaworld": "AdaWorld"}
 METRICS = {"psnr": "psnr_rollout", "delta_psnr": "delta_psnr"}  # Table 7 column → claw-diagnose key
 METRIC_TITLES = {"psnr": "PSNR↑", "delta_psnr": "ΔPSNR↑"}
 
@@ -65,30 +66,33 @@ def dataset_summary(root: Path) -> dict[str, Any]:
 
 
 def build_table7(
-    *, preset: str, envs: list[str], seeds: list[int], diagnostics: dict[str, dict[str, dict[int, Path]]],
+    *, preset: str, envs: list[str], seeds: list[int], baseline_seeds: list[int],
+    diagnostics: dict[str, dict[str, dict[int, Path]]],
     data: dict[str, dict[str, Any]], protocol: dict[str, Any], stages: list[dict[str, Any]],
     paths: dict[str, str], total_wall_s: float,
 ) -> dict[str, Any]:
-    """`diagnostics[row][env][seed]` is a claw-diagnose JSON; returns the report as a JSON-able dict."""
+    """`diagnostics[row][env][seed]` is a claw-diagnose JSON (a row's seeds are its keys); returns the
+    report as a JSON-able dict."""
     cells: dict[str, dict[str, Any]] = {}
     for row in TABLE7_ROWS:
         cells[row] = {}
         for env in envs:
-            found = {seed: read_diagnostics(diagnostics[row][env][seed]) for seed in seeds}
+            found = {seed: read_diagnostics(path) for seed, path in diagnostics[row][env].items()}
             cell: dict[str, Any] = {}
             for column, key in METRICS.items():
-                cell[column] = summarise([float(found[s][key]) for s in seeds])
-            cell["seeds"] = list(seeds)
-            cell["per_seed"] = {str(s): {k: found[s][k] for k in ("psnr_rollout", "psnr_random", "delta_psnr",
-                                                                  "psnr_copy_first", "latent_effective_rank",
-                                                                  "leakage_psnr", "num_samples", "train_step")
-                                         if k in found[s]} for s in seeds}
+                cell[column] = summarise([float(d[key]) for d in found.values()])
+            cell["seeds"] = list(found)
+            cell["per_seed"] = {str(s): {k: d[k] for k in ("psnr_rollout", "psnr_random", "delta_psnr",
+                                                           "psnr_copy_first", "latent_effective_rank",
+                                                           "leakage_psnr", "num_samples", "train_step")
+                                         if k in d} for s, d in found.items()}
             cells[row][env] = cell
     vs = {env: {column: welch_t_test(cells["claw"][env][column]["scores"], cells["claw_no_adv"][env][column]["scores"])
                 for column in METRICS} for env in envs}
     return {
         "table": 7, "preset": preset, "envs": list(envs), "rows": list(TABLE7_ROWS), "seeds": list(seeds),
-        "cells": cells, "claw_vs_no_adv": vs, "paper": {r: {e: PAPER_TABLE7[r][e] for e in envs} for r in TABLE7_ROWS},
+        "baseline_seeds": list(baseline_seeds), "cells": cells, "claw_vs_no_adv": vs,
+        "paper": {r: {e: PAPER_TABLE7[r][e] for e in envs} for r in TABLE7_PAPER_ROWS},
         "paper_frames": {e: PAPER_FRAMES[e] for e in envs}, "data": data, "protocol": protocol,
         "stages": stages, "total_wall_s": total_wall_s, "paths": paths,
     }
@@ -111,14 +115,16 @@ def render_table7(report: dict[str, Any]) -> str:
         "## Table 7: PSNR and ΔPSNR (dB) under random latent actions", "",
         f"Ours: claw-diagnose on held-out episodes (seeds from {report['protocol']['eval_seed']}, training video "
         f"from {report['protocol']['train_seed']}); mean ± sample std over {n} lerobot-train seeds "
-        f"{report['seeds']}. Paper: Table 7 of the paper, printed beside ours.", "",
+        f"{report['seeds']} (LAPO and AdaWorld: {report['baseline_seeds']}; one seed has no spread). Paper: Table 7 "
+        "of the paper, printed beside ours; it has no LAPO or AdaWorld row.", "",
         head, "| --- |" + " --- |" * (2 * len(envs)),
     ]
     for row in report["rows"]:
         lines.append(f"| {ROW_TITLES[row]} (ours) | "
                      + " | ".join(_mean_sd(cells[row][e][c]) for e in envs for c in METRICS) + " |")
-        lines.append(f"| {ROW_TITLES[row]} (paper) | "
-                     + " | ".join(f"{paper[row][e][c]:.2f}" for e in envs for c in METRICS) + " |")
+        if row in paper:
+            lines.append(f"| {ROW_TITLES[row]} (paper) | "
+                         + " | ".join(f"{paper[row][e][c]:.2f}" for e in envs for c in METRICS) + " |")
     lines += ["", "### Spread and CLAW vs No-Adv", "",
               "Per cell: mean, sample std, SEM over seeds; Welch's two-sided t-test of CLAW against CLAW No-Adv.", "",
               "| env | metric | CLAW | CLAW No-Adv | Welch p |", "| --- | --- | --- | --- | --- |"]
