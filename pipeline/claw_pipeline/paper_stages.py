@@ -44,6 +44,13 @@ class UsageError(ValueError):
     """A bad flag: printed as `claw-paper-eval: error: ...`, exit 2."""
 
 
+def refuse_flags(cfg, names, table: int, hint: str = "") -> None:
+    """Flags of other tables that this one has no use for are a usage error, not silently ignored."""
+    given = [f"--{n}" for n in names if getattr(cfg, n, None) is not None]
+    if given:
+        raise UsageError(f"{', '.join(given)}: not a setting of --table={table} (Table 7's{hint}); drop it")
+
+
 def require_positive(preset, names) -> None:
     """Every named size of the resolved preset is at least 1, or the flag that set it is a usage error."""
     for name in names:

@@ -18,16 +18,8 @@ from claw_pipeline.paper_presets_table1 import (
     EVAL_SEED, EXPERT_SEED, LAM_SEED, LOOKUP_SEED, TABLE1_LAM_ROWS, TABLE1_TASKS, Table1Preset, get_table1_preset,
 )
 from claw_pipeline.paper_report_table1 import build_table1, read_lookup_summary, render_table1
-from claw_pipeline.paper_stages import (
-    CKPT,
-    UsageError,
-    ckpt_check,
-    dataset_check,
-    json_check,
-    record_command,
-    require_positive,
-    train_options,
-)
+from claw_pipeline.paper_stages import (CKPT, UsageError, ckpt_check, dataset_check, json_check,
+    record_command, refuse_flags, require_positive, train_options)
 from claw_pipeline.paper_tables import dataset_summary
 from claw_pipeline.stages import Stage, cli
 
@@ -55,9 +47,7 @@ def resolve(cfg) -> Table1Preset:
         p = get_table1_preset(cfg.preset)
     except ValueError as exc:
         raise UsageError(str(exc)) from None
-    if getattr(cfg, "baseline_seeds", None) is not None:
-        raise UsageError("--baseline_seeds: not a setting of --table=1 (Table 7's; Table 1 trains every row on "
-                         "--seeds); drop it")
+    refuse_flags(cfg, ("baseline_seeds",), 1, hint="; Table 1 trains every row on --seeds")
     p = p.with_overrides(train_episodes=cfg.train_episodes, crafter_train_episodes=cfg.crafter_train_episodes,
                          eval_episodes=cfg.eval_episodes, claw_steps=cfg.claw_steps, batch_size=cfg.batch_size,
                          bc_steps=getattr(cfg, "bc_steps", None), device=cfg.device, jobs=cfg.jobs,

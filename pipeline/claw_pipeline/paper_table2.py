@@ -14,17 +14,8 @@ from pathlib import Path
 
 from claw_pipeline.paper_presets_table2 import (LOOKUP_SEED, PLAN_SEED, TABLE2_ENVS, TABLE2_ROWS, TRAIN_SEED,
                                                 Table2Preset, get_table2_preset)
-from claw_pipeline.paper_stages import (
-    CKPT,
-    UsageError,
-    ckpt_check,
-    dataset_check,
-    json_check,
-    lam_run_flags,
-    record_command,
-    require_positive,
-    train_options,
-)
+from claw_pipeline.paper_stages import (CKPT, UsageError, ckpt_check, dataset_check, json_check,
+    lam_run_flags, record_command, refuse_flags, require_positive, train_options)
 from claw_pipeline.paper_tables import dataset_summary
 from claw_pipeline.paper_tables2 import build_table2, read_plan_summary, render_table2
 from claw_pipeline.stages import Stage, cli
@@ -43,9 +34,7 @@ def resolve(cfg) -> Table2Preset:
     bad = [e for e in envs if e not in TABLE2_ENVS]
     if bad or len(set(envs)) != len(envs):
         raise UsageError(f"--envs={envs}: give a non-empty subset of {list(TABLE2_ENVS)}, each once")
-    unused = [f"--{n}" for n in NOT_FLAGS if getattr(cfg, n, None) is not None]
-    if unused:
-        raise UsageError(f"{', '.join(unused)}: not a setting of --table=2 (Table 7's); drop it")
+    refuse_flags(cfg, NOT_FLAGS, 2)
     seeds = list(cfg.seeds) if cfg.seeds else None
     if seeds is not None and len(seeds) != 1:
         raise UsageError(f"--seeds={seeds}: Table 2 trains each row once; give one lerobot-train seed")

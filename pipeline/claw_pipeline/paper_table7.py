@@ -13,26 +13,10 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from claw_pipeline.paper_presets import (
-    EVAL_SEED,
-    TABLE7_BASELINE_ROWS,
-    TABLE7_ENVS,
-    TABLE7_ROWS,
-    TRAIN_SEED,
-    Table7Preset,
-    get_table7_preset,
-)
-from claw_pipeline.paper_stages import (
-    CKPT,
-    UsageError,
-    ckpt_check,
-    dataset_check,
-    json_check,
-    lam_run_flags,
-    record_command,
-    require_positive,
-    train_options,
-)
+from claw_pipeline.paper_presets import (EVAL_SEED, TABLE7_BASELINE_ROWS, TABLE7_ENVS, TABLE7_ROWS, TRAIN_SEED,
+                                         Table7Preset, get_table7_preset)
+from claw_pipeline.paper_stages import (CKPT, UsageError, ckpt_check, dataset_check, json_check,
+    lam_run_flags, record_command, require_positive, train_options)
 from claw_pipeline.paper_tables import build_table7, dataset_summary, read_diagnostics, render_table7
 from claw_pipeline.stages import Stage, cli
 
