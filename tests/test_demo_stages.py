@@ -129,8 +129,12 @@ def test_presets_and_pipeline_commands(tmp_path):
     pipe = Pipeline(DemoConfig(output_dir=tmp_path, quick=True, eval_episodes=3))
     stages = {s.name: s for s in pipe.stages()}
     # The paper's protocol: robot + hand play, 3 fine-tunes, 3 scratch runs, 6 evals, the recording.
-    assert {"record_play_ur5e", "record_play_hand", "merge_play", "train_claw", "diagnose_claw", "relabel",
-            "pretrain_claw_act", "viz"} <= set(stages)
+    assert {"record_play_actions_ur5e", "record_play_actions_hand", "merge_play_actions", "strip_actions",
+            "train_claw", "diagnose_claw", "relabel", "pretrain_claw_act", "viz"} <= set(stages)
+    # --oracle=false records the play without actions and merges it directly.
+    bare = {s.name for s in Pipeline(DemoConfig(output_dir=tmp_path, quick=True, oracle=False)).stages()}
+    assert {"record_play_ur5e", "record_play_hand", "merge_play", "train_claw"} <= bare
+    assert not any("actions" in n for n in bare)
     assert sum(n.startswith("eval_") for n in stages) == 9  # scratch, claw_act, oracle x 3 tasks
     ev = stages["eval_claw_act_cover_duck"].command
     assert "--eval.n_episodes=3" in ev and "--env.type=claw_ur5" in ev and "--env.task=cover_duck" in ev
@@ -208,7 +212,7 @@ def test_probe_stages_record_held_out_play_with_actions(tmp_path):
     assert "--record_actions=true" in rec and "--embodiment=ur5e" in rec
     assert f"--episodes={get_preset('quick').probe_play_episodes}" in rec
     probe_seed = int(next(a for a in rec if a.startswith("--seed=")).split("=")[1])
-    play_seeds = [int(next(a for a in stages[f"record_play_{e}"].command if a.startswith("--seed=")).split("=")[1])
+    play_seeds = [int(next(a for a in stages[f"record_play_actions_{e}"].command if a.startswith("--seed=")).split("=")[1])
                   for e in ("ur5e", "hand")]
     # Far from the training play (and the demos from 0, lerobot-eval from 1000) at every preset's size.
     max_play = max(p.play_episodes for p in (get_preset(n) for n in ("quick", "cpu", "gpu")))
@@ -217,7 +221,9 @@ def test_probe_stages_record_held_out_play_with_actions(tmp_path):
     assert set(diag.deps) == {"train_claw", "record_probe_play"}
     assert any(str(stages["record_probe_play"].output) in a for a in diag.command)
     # The probe play is never merged into the training play.
-    assert not any(str(stages["record_probe_play"].output) in a for a in stages["merge_play"].command)
+    assert not any(str(stages["record_probe_play"].output) in a for a in stages["merge_play_actions"].command)
+    bare = {s.name: s for s in Pipeline(DemoConfig(output_dir=tmp_path, quick=True, oracle=False)).stages()}
+    assert not any(str(bare["record_probe_play"].output) in a for a in bare["merge_play"].command)
     assert "record_probe_play" not in {s.name for s in Pipeline(DemoConfig(output_dir=tmp_path, quick=True,
                                                                            probe_play_episodes=0)).stages()}
     with pytest.raises(ValueError, match="at least 2"):
@@ -250,10 +256,12 @@ def test_layout_of_demos_evals_and_viz_but_not_play(tmp_path):
 def test_oracle_stages_pretrain_on_the_same_play_with_its_actions(tmp_path):
     pipe = Pipeline(DemoConfig(output_dir=tmp_path, quick=True))
     stages = {s.name: s for s in pipe.stages()}
+    bare = {s.name: s for s in Pipeline(DemoConfig(output_dir=tmp_path, quick=True, oracle=False)).stages()}
     for emb in ("ur5e", "hand"):
-        plain, with_actions = stages[f"record_play_{emb}"].command, stages[f"record_play_actions_{emb}"].command
+        plain, with_actions = bare[f"record_play_{emb}"].command, stages[f"record_play_actions_{emb}"].command
         assert "--record_actions=true" in with_actions and "--record_actions=true" not in plain
-        # Same embodiment, seeds, episodes and lengths: the same frames (tests/test_sim_record_actions.py).
+        # Same embodiment, seeds, episodes and lengths as the action-free recording of --oracle=false:
+        # the same frames (tests/test_sim_record_actions.py).
         for flag in ("embodiment", "seed", "episodes", "play_steps", "mode"):
             assert _flag(plain, flag) == _flag(with_actions, flag), (emb, flag)
         strip = stages[f"strip_state_{emb}"]
@@ -264,6 +272,12 @@ def test_oracle_stages_pretrain_on_the_same_play_with_its_actions(tmp_path):
     merge = stages["merge_play_actions"]
     assert "--operation.type=merge" in merge.command and set(merge.deps) == {"strip_state_ur5e", "strip_state_hand"}
     assert all(str(stages[f"strip_state_{e}"].output) in _flag(merge.command, "operation.roots") for e in ("ur5e", "hand"))
+    # The CLAW trains on the same merged play with the action removed: the same frames by construction.
+    strip = stages["strip_actions"]
+    assert _flag(strip.command, "root") == str(merge.output) and strip.deps == ("merge_play_actions",)
+    assert "--operation.feature_names=[action]" in strip.command
+    assert _flag(stages["train_claw"].command, "dataset.root") == str(strip.output) == str(pipe.merged[1])
+    assert stages["train_claw"].deps == ("strip_actions",)
     pre = stages["pretrain_oracle"].command
     latent_pre = stages["pretrain_claw_act"].command
     assert _flag(pre, "policy.pretrain_targets") == "actions" and _flag(pre, "policy.use_state") == "false"

@@ -4,9 +4,10 @@ play video (robot arm + a second "hand" embodiment, no actions) → merge → tr
 `claw-diagnose` (and its action probe on held-out UR5e play recorded with its actions) → `claw-relabel` (latent actions) → pretrain `claw_act` on the latents → 20 teleop
 demos per task → fine-tune `claw_act` and train the scratch baseline per task → `lerobot-eval` both
 on Push / Cover / Push-Cover → `claw-viz` recording → report (Table 3 layout, diagnostics, timings).
-Beside it the *oracle* row: the same play recorded again with its true actions (same seeds, so the
-same frames), `observation.state` removed (`lerobot-edit-dataset --operation.type=remove_feature`),
-merged, `claw_act` pretrained on those actions, then fine-tuned and evaluated like `claw_act`.
+Beside it the *oracle* row: `claw_act` pretrained on the same play's true actions, then fine-tuned
+and evaluated like `claw_act`. With the oracle, play is recorded once with its actions
+(`observation.state` removed, `lerobot-edit-dataset --operation.type=remove_feature`, then merged),
+and CLAW trains on a copy with the action removed too: the same frames by construction.
 Play is recorded on the `wide` layouts; the demos and every evaluation on the preset's `layout`.
 
 Examples:
@@ -121,7 +122,7 @@ class Pipeline:
         # Evaluation only: never merged into the training play.
         self.probe_play = ("local/claw_demo_probe_play_ur5e", d / "probe_play_ur5e")
         self.latent = ("local/claw_demo_play_latent", d / "play_latent")
-        # The oracle's play: the training play again, with its actions (and states, then removed).
+        # The play with its actions (states removed): the oracle's targets; `merged` is it without the action.
         self.play_actions = {emb: (f"local/claw_demo_play_actions_{emb}", d / f"play_actions_{emb}") for emb in self.play}
         self.play_actions_nostate = {emb: (f"local/claw_demo_play_actions_{emb}_nostate", d / f"play_actions_{emb}_nostate")
                                      for emb in self.play}
@@ -195,12 +196,31 @@ class Pipeline:
     # --- stages -------------------------------------------------------------------------------------
     def stages(self) -> list[Stage]:
         p, s = self.p, []
-        for offset, (emb, (repo, root)) in enumerate(self.play.items()):
-            # Disjoint seed ranges: the two embodiments see different layouts, and neither sees the
-            # demos' (seeds from 0) or lerobot-eval's (seeds from 1000) layouts.
-            s.append(Stage(f"record_play_{emb}", f"record {p.play_episodes} play episodes ({emb})", root,
-                           self._record_play(emb, offset, repo, root, actions=False),
-                           check=_dataset_check(root)))
+        if self.cfg.oracle:
+            # Play is recorded once, with its actions (the oracle's targets); the CLAW trains on a copy
+            # with the action removed, so both rows see the same frames by construction.
+            s += self._play_with_actions_stages()
+            play_stage = "strip_actions"
+            s.append(Stage(play_stage, "the action-free training play: remove action from the merged play",
+                           self.merged[1],
+                           [cli("lerobot-edit-dataset"), f"--repo_id={self.merged_actions[0]}",
+                            f"--root={self.merged_actions[1]}", f"--new_repo_id={self.merged[0]}",
+                            f"--new_root={self.merged[1]}", "--operation.type=remove_feature",
+                            "--operation.feature_names=[action]"],
+                           check=_dataset_check(self.merged[1], without=("action", "observation.state")),
+                           deps=("merge_play_actions",)))
+        else:
+            play_stage = "merge_play"
+            for offset, (emb, (repo, root)) in enumerate(self.play.items()):
+                # Disjoint seed ranges: the two embodiments see different layouts, and neither sees the
+                # demos' (seeds from 0) or lerobot-eval's (seeds from 1000) layouts.
+                s.append(Stage(f"record_play_{emb}", f"record {p.play_episodes} play episodes ({emb})", root,
+                               self._record_play(emb, offset, repo, root, actions=False),
+                               check=_dataset_check(root)))
+            s.append(Stage(play_stage, "merge robot + hand play", self.merged[1],
+                           self._merge(self.merged, list(self.play.values())),
+                           check=_dataset_check(self.merged[1]), deps=tuple(f"record_play_{e}" for e in self.play),
+                           before=lambda: _same_robot_type([r for _, r in self.play.values()], "claw_tabletop_play")))
         if p.probe_play_episodes:
             # Seeds from 900,000: far from the training play (100,000 / 200,000 + episodes), the demos
             # (from 0) and lerobot-eval (from 1000), so the probe scores layouts nothing was trained on.
@@ -211,15 +231,11 @@ class Pipeline:
                                   f"--seed={PROBE_PLAY_SEED}", f"--repo_id={repo}", f"--root={root}",
                                   *p.extra_record_args],
                            check=_dataset_check(root)))
-        s.append(Stage("merge_play", "merge robot + hand play", self.merged[1],
-                       self._merge(self.merged, list(self.play.values())),
-                       check=_dataset_check(self.merged[1]), deps=tuple(f"record_play_{e}" for e in self.play),
-                       before=lambda: _same_robot_type([r for _, r in self.play.values()], "claw_tabletop_play")))
         s.append(Stage("train_claw", f"train claw ({p.claw_steps} steps)", self.claw_run,
                        self._train(self.claw_run, self.merged, p.claw_steps, p.claw_batch_size,
                                    ["--policy.type=claw", *p.claw_args,
                                     f"--policy.adversarial_steps={p.claw_steps}"]),  # δ reaches its cap at the end
-                       check=_ckpt_check(self.claw_run), deps=("merge_play",)))
+                       check=_ckpt_check(self.claw_run), deps=(play_stage,)))
         claw_ckpt = self.claw_run / CKPT
         s.append(Stage("diagnose_claw", "claw-diagnose (ΔPSNR, leakage, latent spread)", self.diagnostics,
                        [cli("claw-diagnose"), f"--policy.path={claw_ckpt}", f"--dataset.repo_id={self.merged[0]}",
@@ -243,7 +259,12 @@ class Pipeline:
                                    self._act_policy("pretrain")),
                        check=_ckpt_check(self.pretrain_run), deps=("relabel",)))
         if self.cfg.oracle:
-            s += self._oracle_pretrain_stages()
+            s.append(Stage("pretrain_oracle", f"pretrain the oracle claw_act on the play's true actions ({p.pretrain_steps} steps)",
+                           self.oracle_pretrain_run,
+                           self._train(self.oracle_pretrain_run, self.merged_actions, p.pretrain_steps, p.act_batch_size,
+                                       [*self._act_policy("pretrain"), "--policy.pretrain_targets=actions",
+                                        "--policy.use_state=false"]),
+                           check=_ckpt_check(self.oracle_pretrain_run), deps=("merge_play_actions",)))
         for task, (repo, root) in self.demos.items():
             s.append(Stage(f"record_demos_{task}", f"record {p.demo_episodes} teleop demos ({task}, {p.layout} layout)", root,
                            [cli("claw-sim-record"), f"--task={task}", f"--episodes={p.demo_episodes}",
@@ -292,14 +313,15 @@ class Pipeline:
                            deps=("relabel", f"finetune_{first_task}")))
         return s
 
-    def _oracle_pretrain_stages(self) -> list[Stage]:
-        """The oracle's pretraining: the training play recorded again with its true actions (same
-        embodiments, seeds and lengths, so the same frames), `observation.state` removed from both (its
-        shape differs between the embodiments, 7 vs 4, so they would not merge), merged, and `claw_act`
-        pretrained on the actions, camera only like the latent pretraining."""
+    def _play_with_actions_stages(self) -> list[Stage]:
+        """The training play with its true actions (the oracle row's targets): each embodiment recorded
+        with `--record_actions=true`, `observation.state` removed from both (its shape differs between
+        the embodiments, 7 vs 4, so they would not merge), then merged."""
         p, s = self.p, []
         for offset, (emb, (repo, root)) in enumerate(self.play_actions.items()):
-            s.append(Stage(f"record_play_actions_{emb}", f"record the {p.play_episodes} play episodes again with actions ({emb})",
+            # Disjoint seed ranges: the two embodiments see different layouts, and neither sees the
+            # demos' (seeds from 0) or lerobot-eval's (seeds from 1000) layouts.
+            s.append(Stage(f"record_play_actions_{emb}", f"record {p.play_episodes} play episodes with actions ({emb})",
                            root, self._record_play(emb, offset, repo, root, actions=True), check=_dataset_check(root)))
         for emb, (repo, root) in self.play_actions.items():
             new_repo, new_root = self.play_actions_nostate[emb]
@@ -315,12 +337,6 @@ class Pipeline:
                        check=_dataset_check(self.merged_actions[1], needs=("action",)),
                        deps=tuple(f"strip_state_{e}" for e in self.play),
                        before=lambda: _same_robot_type([r for _, r in sources], "claw_tabletop_play")))
-        s.append(Stage("pretrain_oracle", f"pretrain the oracle claw_act on the play's true actions ({p.pretrain_steps} steps)",
-                       self.oracle_pretrain_run,
-                       self._train(self.oracle_pretrain_run, self.merged_actions, p.pretrain_steps, p.act_batch_size,
-                                   [*self._act_policy("pretrain"), "--policy.pretrain_targets=actions",
-                                    "--policy.use_state=false"]),
-                       check=_ckpt_check(self.oracle_pretrain_run), deps=("merge_play_actions",)))
         return s
 
     def paths(self) -> dict[str, str]:
@@ -333,9 +349,9 @@ class Pipeline:
         if self.cfg.oracle:
             out["oracle pretrained"] = self.oracle_pretrain_run / CKPT
             out["merged play dataset with actions (oracle)"] = self.merged_actions[1]
-        for emb, (_, root) in self.play.items():
+        for emb, (_, root) in (self.play_actions if self.cfg.oracle else self.play).items():
             out[f"play dataset ({emb})"] = root
-        out["merged play dataset"] = self.merged[1]
+        out["merged play dataset" + (" (action removed)" if self.cfg.oracle else "")] = self.merged[1]
         if self.p.probe_play_episodes:
             out["probe play dataset (with actions)"] = self.probe_play[1]
         out["relabelled play dataset"] = self.latent[1]

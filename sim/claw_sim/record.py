@@ -8,7 +8,8 @@ instruction as the task text, keeping only successful demos unless `--keep_faile
 writes `observation.images.front` only (task text `play <embodiment>`), so arm and hand play share
 their features and can be merged. `--record_actions=true` also writes play's `observation.state` and
 `action` (the same features as demo mode): held-out play for evaluation, e.g. `claw-diagnose`'s
-action probe; do not merge it into action-free training play.
+action probe, or the oracle's targets; to train CLAW on it, remove those columns first
+(`lerobot-edit-dataset --operation.type=remove_feature`, as claw-demo does).
 
 Seeds: episode attempts use seeds `--seed`, `--seed`+1, ...; a failed demo's seed is skipped (and
 listed). Every kept episode's seed is in `<root>/meta/claw_sim_record.json`, so it can be replayed.
