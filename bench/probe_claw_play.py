@@ -13,6 +13,9 @@ probes the latents on *held-out* UR5e play recorded with its actions (seeds no p
 - ΔPSNR, leakage PSNR, rank: `lerobot_policy_claw.diagnostics.compute_meters` on held-out clips.
 `--supervised` trains the same LAM with a linear head on the true actions of the training play
 instead: the ceiling of this LAM at this budget.
+`--train-from <claw-demo>/datasets/play` / `--probe-from <claw-demo>/datasets/probe_play_ur5e`
+train / probe on the decoded AV1 video of claw-demo's datasets (the same seeds, so the same
+episodes) instead of the rendered arrays: what lerobot-train and claw-diagnose see.
 
     OMP_NUM_THREADS=1 .venv/bin/python bench/probe_claw_play.py --steps 2000
     OMP_NUM_THREADS=1 .venv/bin/python bench/probe_claw_play.py --steps 2000 --lam-tokens fusion --supervised
@@ -66,6 +69,26 @@ def render_play(embodiment: str, first_seed: int, episodes: int, steps: int, cac
     cache.mkdir(parents=True, exist_ok=True)
     np.savez(path, **out)
     return out
+
+
+def decoded_play(root: Path, backend: str) -> np.ndarray:
+    """Every episode's camera frames of a claw-sim-record dataset, decoded by LeRobot: (E, T, H, W, 3) uint8.
+
+    The frames lerobot-train and claw-diagnose see (the recorded AV1 video), for the controlled
+    comparison with the rendered arrays (`--train-from`, `--probe-from`)."""
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    ds = LeRobotDataset("local/probe_claw_play", root=root, video_backend=backend)
+    key = "observation.images.front"
+    episodes: dict[int, list[np.ndarray]] = {}
+    for i in range(len(ds)):
+        item = ds[i]
+        img = (item[key].permute(1, 2, 0).numpy() * 255.0).round().astype(np.uint8)
+        episodes.setdefault(int(item["episode_index"]), []).append(img)
+    lengths = {len(v) for v in episodes.values()}
+    if len(lengths) != 1:
+        raise ValueError(f"{root}: episodes of different lengths {sorted(lengths)}; record them with one --play_steps")
+    return np.stack([np.stack(episodes[k]) for k in sorted(episodes)])
 
 
 def to_model(frames: np.ndarray, size: int) -> torch.Tensor:
@@ -238,6 +261,13 @@ def main() -> None:
     p.add_argument("--threads", type=int, default=1)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--cache", type=Path, default=Path("/tmp/claw_play_cache"))
+    p.add_argument("--train-from", type=Path, default=None,
+                   help="train on this claw-sim-record play dataset's decoded video instead of the rendered arrays "
+                        "(claw-demo's datasets/play: the same seeds)")
+    p.add_argument("--probe-from", type=Path, default=None,
+                   help="probe on this dataset's decoded video (claw-demo's datasets/probe_play_ur5e: the same seeds); "
+                        "actions and end-effector positions stay the rendered run's")
+    p.add_argument("--video-backend", default="torchcodec", help="decoder for --train-from / --probe-from")
     args = p.parse_args()
     torch.set_num_threads(args.threads)
     torch.manual_seed(args.seed)
@@ -245,11 +275,34 @@ def main() -> None:
     t0 = time.perf_counter()
     train_raw = [render_play(e, s, args.train_episodes, args.play_steps, args.cache) for e, s in TRAIN_SEEDS.items()]
     probe_raw = render_play("ur5e", PROBE_SEED, args.probe_episodes, args.play_steps, args.cache)
+    if args.train_from is not None:
+        decoded = decoded_play(args.train_from, args.video_backend)
+        rendered = np.concatenate([r["frames"] for r in train_raw])
+        if decoded.shape != rendered.shape:
+            raise ValueError(f"{args.train_from}: frames {decoded.shape}, the rendered play {rendered.shape}")
+        print(f"training frames decoded from {args.train_from}: mean |decoded - rendered| "
+              f"{np.abs(decoded.astype(np.float32) - rendered).mean():.2f} / 255", flush=True)
+        # The same episodes in the same order (ur5e, then hand, as claw-demo merges them): the rendered
+        # run's actions stay the targets of --supervised / --oracle-z.
+        train_raw = [{"frames": decoded, "actions": np.concatenate([r["actions"] for r in train_raw])}]
+    if args.probe_from is not None:
+        decoded = decoded_play(args.probe_from, args.video_backend)
+        if decoded.shape != probe_raw["frames"].shape:
+            raise ValueError(f"{args.probe_from}: frames {decoded.shape}, the rendered probe play {probe_raw['frames'].shape}")
+        print(f"probe frames decoded from {args.probe_from}: mean |decoded - rendered| "
+              f"{np.abs(decoded.astype(np.float32) - probe_raw['frames']).mean():.2f} / 255", flush=True)
+        probe_dec_raw = {**probe_raw, "frames": decoded}
     train_frames = [to_model(r["frames"], args.size) for r in train_raw]
     train = torch.cat([clips_of(f, args.c, args.stride) for f in train_frames])
     probe_frames = to_model(probe_raw["frames"], args.size)
     pairs = pairs_of(probe_frames, torch.from_numpy(probe_raw["actions"]), torch.from_numpy(probe_raw["ee"]), args.stride)
     probe = Probe(pairs, args.latent_dim)
+    probe_dec = None  # the same probe on the decoded video of the same episodes (--probe-from)
+    if args.probe_from is not None:
+        dec_frames = to_model(probe_dec_raw["frames"], args.size)
+        dec_pairs = pairs_of(dec_frames, torch.from_numpy(probe_raw["actions"]), torch.from_numpy(probe_raw["ee"]), args.stride)
+        probe_dec = Probe(dec_pairs, args.latent_dim)
+        print(f"decoded probe: pixel anchor R² {fmt(probe_dec.pixel)}", flush=True)
     held = clips_of(probe_frames, args.c, args.stride)
     held = held[torch.randperm(len(held), generator=torch.Generator().manual_seed(1))[:32]]
     print(f"data {time.perf_counter() - t0:.0f}s: {len(train)} training clips, {len(pairs['prev'])} probe pairs "
@@ -370,6 +423,10 @@ def main() -> None:
           f"{fmt(m['leak'])} (pixel {fmt(probe.pixel_leak)}) | kNN R² {fmt(m['knn'])} (pixel {fmt(probe.pixel_knn)}) "
           f"| erank {float(m['erank']):.2f}"
           + (f" | ΔPSNR {meters['delta_psnr']:.2f} leakage {meters['leakage_psnr']:.2f}" if sampled else ""), flush=True)  # fmt: skip
+    if probe_dec is not None:
+        md = probe_dec.measure(lam)
+        print(f"RESULT decoded probe | R² xyz {fmt(md['action'])} | pixel anchor {fmt(probe_dec.pixel)} | leak R² "
+              f"{fmt(md['leak'])} | erank {float(md['erank']):.2f}", flush=True)
 
 
 if __name__ == "__main__":
