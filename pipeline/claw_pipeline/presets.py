@@ -70,6 +70,16 @@ _TINY_ACT = (
     "--policy.n_action_steps=10",
 )
 
+# The cpu preset's ACT: the tiny one cut after ResNet-18's layer2 (an 8x8 map at 64 px) and twice as
+# wide (128, feed-forward 512). docs/claw_act.md, "What made scratch learn": the width took Cover
+# from 0.10 to 0.55 on held-out seeds at the same CPU time (the ResNet trunk dominates a step).
+_CPU_ACT = (
+    "--policy.dim_model=128",
+    "--policy.dim_feedforward=512",
+    *(a for a in _TINY_ACT if not a.startswith(("--policy.dim_model=", "--policy.dim_feedforward="))),
+    "--policy.backbone_layer=layer2",
+)
+
 # The options of docs/model.md, "Latents that carry the action" (each a flag whose default is the
 # paper's): what made the latents carry motion and steer the world model at CPU scale.
 _LATENT_ACTION_RECIPE = (
@@ -140,7 +150,7 @@ PRESETS: dict[str, Preset] = {
         finetune_steps=2000,
         scratch_steps=2000,
         act_batch_size=16,
-        act_args=(*_TINY_ACT, "--policy.backbone_layer=layer2"),
+        act_args=_CPU_ACT,
         viz_horizon=8,
         viz_sampling_steps=None,
         jobs=2,
