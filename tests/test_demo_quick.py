@@ -57,7 +57,7 @@ def test_quick_demo_writes_a_full_report(quick_run):
     assert probe["n_test_episodes"] == 1 and probe["n_train_episodes"] == get_preset("quick").probe_play_episodes - 1
     assert "### Action probe" in md and "pixel_anchor R²" in md and "leakage_probe" in md
     assert all(st["status"] == "ran" and st["wall_s"] > 0 for st in report["stages"])
-    assert len(report["stages"]) == 37
+    assert len(report["stages"]) == 35  # the play recorded once, with its actions (docs/walkthrough.md)
     for path in report["paths"].values():
         assert (out / path).exists() or __import__("pathlib").Path(path).exists(), path
     assert "# claw-demo report" in proc.stdout  # printed at the end too
@@ -73,7 +73,7 @@ def test_quick_demo_resumes(quick_run):
     again = run_cli(["claw-demo", "--quick=true", f"--output_dir={out}"], timeout=300)
     report = json.loads((out / "report.json").read_text())
     assert all(st["status"] == "skipped" for st in report["stages"])
-    assert len(re.findall(r"\] .* \.\.\. skipped", again.stdout)) == 37
+    assert len(re.findall(r"\] .* \.\.\. skipped", again.stdout)) == 35
     assert report["table3"] == first["table3"]
     # An interrupted stage: no marker, a half-written output. Only it is redone.
     (out / ".stages" / "eval_claw_act_cover_duck.json").unlink()
