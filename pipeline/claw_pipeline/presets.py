@@ -72,7 +72,7 @@ _TINY_ACT = (
 
 # The cpu preset's ACT: the tiny one cut after ResNet-18's layer2 (an 8x8 map at 64 px) and twice as
 # wide (128, feed-forward 512). docs/claw_act.md, "What made scratch learn": the width took Cover
-# from 0.10 to 0.55 on held-out seeds at the same CPU time (the ResNet trunk dominates a step).
+# from 0.10 to 0.55 on held-out seeds; in claw-demo its ACT stages take 20-30 % longer than at 64.
 _CPU_ACT = (
     "--policy.dim_model=128",
     "--policy.dim_feedforward=512",
