@@ -91,6 +91,16 @@ def decoded_play(root: Path, backend: str) -> np.ndarray:
     return np.stack([np.stack(episodes[k]) for k in sorted(episodes)])
 
 
+def decoded_like(root: Path, rendered: np.ndarray, backend: str) -> np.ndarray:
+    """`decoded_play(root)`, checked to hold the same episodes as `rendered` (shape) and how far apart they are."""
+    decoded = decoded_play(root, backend)
+    if decoded.shape != rendered.shape:
+        raise ValueError(f"{root}: frames {decoded.shape}, the rendered play {rendered.shape}; record it with the same seeds")
+    print(f"frames decoded from {root}: mean |decoded - rendered| "
+          f"{np.abs(decoded.astype(np.float32) - rendered).mean():.2f} / 255", flush=True)
+    return decoded
+
+
 def to_model(frames: np.ndarray, size: int) -> torch.Tensor:
     """(E, T, H, W, 3) uint8 -> (E, T, 3, size, size) in [-1, 1], resized as the claw processor does."""
     x = torch.from_numpy(frames).permute(0, 1, 4, 2, 3).float() / 255.0
@@ -276,32 +286,21 @@ def main() -> None:
     train_raw = [render_play(e, s, args.train_episodes, args.play_steps, args.cache) for e, s in TRAIN_SEEDS.items()]
     probe_raw = render_play("ur5e", PROBE_SEED, args.probe_episodes, args.play_steps, args.cache)
     if args.train_from is not None:
-        decoded = decoded_play(args.train_from, args.video_backend)
-        rendered = np.concatenate([r["frames"] for r in train_raw])
-        if decoded.shape != rendered.shape:
-            raise ValueError(f"{args.train_from}: frames {decoded.shape}, the rendered play {rendered.shape}")
-        print(f"training frames decoded from {args.train_from}: mean |decoded - rendered| "
-              f"{np.abs(decoded.astype(np.float32) - rendered).mean():.2f} / 255", flush=True)
         # The same episodes in the same order (ur5e, then hand, as claw-demo merges them): the rendered
         # run's actions stay the targets of --supervised / --oracle-z.
-        train_raw = [{"frames": decoded, "actions": np.concatenate([r["actions"] for r in train_raw])}]
-    if args.probe_from is not None:
-        decoded = decoded_play(args.probe_from, args.video_backend)
-        if decoded.shape != probe_raw["frames"].shape:
-            raise ValueError(f"{args.probe_from}: frames {decoded.shape}, the rendered probe play {probe_raw['frames'].shape}")
-        print(f"probe frames decoded from {args.probe_from}: mean |decoded - rendered| "
-              f"{np.abs(decoded.astype(np.float32) - probe_raw['frames']).mean():.2f} / 255", flush=True)
-        probe_dec_raw = {**probe_raw, "frames": decoded}
+        rendered = np.concatenate([r["frames"] for r in train_raw])
+        train_raw = [{"frames": decoded_like(args.train_from, rendered, args.video_backend),
+                      "actions": np.concatenate([r["actions"] for r in train_raw])}]
     train_frames = [to_model(r["frames"], args.size) for r in train_raw]
     train = torch.cat([clips_of(f, args.c, args.stride) for f in train_frames])
     probe_frames = to_model(probe_raw["frames"], args.size)
-    pairs = pairs_of(probe_frames, torch.from_numpy(probe_raw["actions"]), torch.from_numpy(probe_raw["ee"]), args.stride)
+    probe_actions, probe_ee = torch.from_numpy(probe_raw["actions"]), torch.from_numpy(probe_raw["ee"])
+    pairs = pairs_of(probe_frames, probe_actions, probe_ee, args.stride)
     probe = Probe(pairs, args.latent_dim)
     probe_dec = None  # the same probe on the decoded video of the same episodes (--probe-from)
     if args.probe_from is not None:
-        dec_frames = to_model(probe_dec_raw["frames"], args.size)
-        dec_pairs = pairs_of(dec_frames, torch.from_numpy(probe_raw["actions"]), torch.from_numpy(probe_raw["ee"]), args.stride)
-        probe_dec = Probe(dec_pairs, args.latent_dim)
+        decoded = decoded_like(args.probe_from, probe_raw["frames"], args.video_backend)
+        probe_dec = Probe(pairs_of(to_model(decoded, args.size), probe_actions, probe_ee, args.stride), args.latent_dim)
         print(f"decoded probe: pixel anchor R² {fmt(probe_dec.pixel)}", flush=True)
     held = clips_of(probe_frames, args.c, args.stride)
     held = held[torch.randperm(len(held), generator=torch.Generator().manual_seed(1))[:32]]

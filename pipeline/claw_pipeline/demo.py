@@ -169,7 +169,9 @@ class Pipeline:
         return value in ("true", "1", "yes")
 
     def _record_play(self, emb: str, offset: int, repo: str, root: Path, actions: bool) -> list[str]:
-        # Play keeps the default (wide) layout: the CLAW results were measured on it.
+        # Play keeps the default (wide) layout: the CLAW results were measured on it. Disjoint seed
+        # ranges: the two embodiments see different layouts, and neither sees the demos' (seeds from 0)
+        # or lerobot-eval's (seeds from 1000) layouts; with or without actions, the same frames.
         return [cli("claw-sim-record"), "--mode=play", f"--embodiment={emb}",
                 *(["--record_actions=true"] if actions else []),
                 f"--episodes={self.p.play_episodes}", f"--play_steps={self.p.play_steps}",
@@ -181,6 +183,10 @@ class Pipeline:
         roots = ",".join(str(r) for _, r in sources)
         return [cli("lerobot-edit-dataset"), f"--new_repo_id={out[0]}", f"--new_root={out[1]}",
                 "--operation.type=merge", f"--operation.repo_ids=[{repos}]", f"--operation.roots=[{roots}]"]
+
+    def _remove_feature(self, src: tuple[str, Path], out: tuple[str, Path], feature: str) -> list[str]:
+        return [cli("lerobot-edit-dataset"), f"--repo_id={src[0]}", f"--root={src[1]}", f"--new_repo_id={out[0]}",
+                f"--new_root={out[1]}", "--operation.type=remove_feature", f"--operation.feature_names=[{feature}]"]
 
     def _eval(self, ckpt: Path, task: str, out: Path) -> list[str]:
         length = self.p.eval_episode_length
@@ -202,18 +208,12 @@ class Pipeline:
             s += self._play_with_actions_stages()
             play_stage = "strip_actions"
             s.append(Stage(play_stage, "the action-free training play: remove action from the merged play",
-                           self.merged[1],
-                           [cli("lerobot-edit-dataset"), f"--repo_id={self.merged_actions[0]}",
-                            f"--root={self.merged_actions[1]}", f"--new_repo_id={self.merged[0]}",
-                            f"--new_root={self.merged[1]}", "--operation.type=remove_feature",
-                            "--operation.feature_names=[action]"],
+                           self.merged[1], self._remove_feature(self.merged_actions, self.merged, "action"),
                            check=_dataset_check(self.merged[1], without=("action", "observation.state")),
                            deps=("merge_play_actions",)))
         else:
             play_stage = "merge_play"
             for offset, (emb, (repo, root)) in enumerate(self.play.items()):
-                # Disjoint seed ranges: the two embodiments see different layouts, and neither sees the
-                # demos' (seeds from 0) or lerobot-eval's (seeds from 1000) layouts.
                 s.append(Stage(f"record_play_{emb}", f"record {p.play_episodes} play episodes ({emb})", root,
                                self._record_play(emb, offset, repo, root, actions=False),
                                check=_dataset_check(root)))
@@ -319,17 +319,13 @@ class Pipeline:
         the embodiments, 7 vs 4, so they would not merge), then merged."""
         p, s = self.p, []
         for offset, (emb, (repo, root)) in enumerate(self.play_actions.items()):
-            # Disjoint seed ranges: the two embodiments see different layouts, and neither sees the
-            # demos' (seeds from 0) or lerobot-eval's (seeds from 1000) layouts.
             s.append(Stage(f"record_play_actions_{emb}", f"record {p.play_episodes} play episodes with actions ({emb})",
                            root, self._record_play(emb, offset, repo, root, actions=True), check=_dataset_check(root)))
-        for emb, (repo, root) in self.play_actions.items():
-            new_repo, new_root = self.play_actions_nostate[emb]
-            s.append(Stage(f"strip_state_{emb}", f"remove observation.state from the play with actions ({emb})", new_root,
-                           [cli("lerobot-edit-dataset"), f"--repo_id={repo}", f"--root={root}",
-                            f"--new_repo_id={new_repo}", f"--new_root={new_root}",
-                            "--operation.type=remove_feature", "--operation.feature_names=[observation.state]"],
-                           check=_dataset_check(new_root, without=("observation.state",), needs=("action",)),
+        for emb, src in self.play_actions.items():
+            out = self.play_actions_nostate[emb]
+            s.append(Stage(f"strip_state_{emb}", f"remove observation.state from the play with actions ({emb})", out[1],
+                           self._remove_feature(src, out, "observation.state"),
+                           check=_dataset_check(out[1], without=("observation.state",), needs=("action",)),
                            deps=(f"record_play_actions_{emb}",)))
         sources = list(self.play_actions_nostate.values())
         s.append(Stage("merge_play_actions", "merge robot + hand play with actions", self.merged_actions[1],
