@@ -9,8 +9,12 @@ with synchronisation. Rows:
   pretrain  claw_act stage=pretrain (unit-sphere head, image-only) vs act on 32-d latent targets
   scratch   claw_act stage=scratch vs act on 2-d robot actions with robot state (identical nets)
   finetune  claw_act stage=finetune (frozen ResNet) vs act: informative, the frozen encoder is the point
+With `--baseline channels_first` the reference is claw_act itself with `channels_last=false` (same
+weights), so the ratio is what the channels-last backbone input buys; `--preset cpu` is claw-demo's
+cpu-preset ACT (width 128, ResNet cut after layer2; claw_act only, so only with that baseline).
 
-    .venv/bin/python bench/bench_claw_act.py [--iters 30] [--batch_size 4] [--preset small|medium|act] [--threads 1]
+    .venv/bin/python bench/bench_claw_act.py [--iters 30] [--batch_size 4] [--preset small|medium|act|cpu] [--threads 1]
+    .venv/bin/python bench/bench_claw_act.py --preset cpu --batch_size 16 --baseline channels_first
 """
 
 from __future__ import annotations
@@ -18,6 +22,7 @@ from __future__ import annotations
 import argparse
 import statistics
 import time
+from dataclasses import replace
 
 import lerobot_policy_claw  # noqa: F401
 import torch
@@ -53,7 +58,20 @@ PRESETS = {
         n_action_steps=10,
     ),
     "act": dict(),  # LeRobot's ACT defaults (52 M parameters, chunk 100)
+    # claw_pipeline.presets._CPU_ACT, the claw-demo cpu preset's ACT.
+    "cpu": dict(
+        dim_model=128,
+        n_heads=4,
+        dim_feedforward=512,
+        n_encoder_layers=1,
+        n_decoder_layers=1,
+        n_vae_encoder_layers=1,
+        chunk_size=10,
+        n_action_steps=10,
+    ),
 }
+# Fields LeRobot's ACT does not have, per preset (claw_act only).
+CLAW_ONLY = {"cpu": dict(backbone_layer="layer2")}
 
 
 def make_configs(stage: str, preset: str, device: str) -> tuple[ACTConfig, ClawActConfig]:
@@ -68,7 +86,7 @@ def make_configs(stage: str, preset: str, device: str) -> tuple[ACTConfig, ClawA
         device=device,
         **PRESETS[preset],
     )
-    return ACTConfig(**common), ClawActConfig(stage=stage, **common)
+    return ACTConfig(**common), ClawActConfig(stage=stage, **common, **CLAW_ONLY.get(preset, {}))
 
 
 def make_batch(cfg: ACTConfig, batch_size: int, generator: torch.Generator) -> dict[str, torch.Tensor]:
@@ -85,15 +103,20 @@ def make_batch(cfg: ACTConfig, batch_size: int, generator: torch.Generator) -> d
     return {k: v.to(cfg.device) for k, v in batch.items()}
 
 
-def build(stage: str, preset: str, device: str):
+def build(stage: str, preset: str, device: str, baseline: str = "act"):
     act_cfg, claw_cfg = make_configs(stage, preset, device)
     if stage == "finetune":
         claw_cfg.pretrained_path = "bench"  # weights are copied below instead of loaded
     torch.manual_seed(0)
-    act = ACTPolicy(act_cfg).to(device)
+    if baseline == "channels_first":
+        ref = ClawActPolicy(replace(claw_cfg, channels_last=False)).to(device)
+    elif preset in CLAW_ONLY:
+        raise SystemExit(f"--preset {preset} uses claw_act-only fields; run it with --baseline channels_first")
+    else:
+        ref = ACTPolicy(act_cfg).to(device)
     claw = ClawActPolicy(claw_cfg).to(device)
-    claw.load_state_dict(act.state_dict())  # same names, same start
-    return act_cfg, act, claw
+    claw.load_state_dict(ref.state_dict())  # same names, same start
+    return act_cfg, ref, claw
 
 
 def sync(device: str) -> None:
@@ -153,6 +176,8 @@ def main() -> None:
     parser.add_argument("--preset", choices=sorted(PRESETS), default="small")
     parser.add_argument("--device", default="cuda" if torch.cuda.is_available() else "cpu")
     parser.add_argument("--stages", default="pretrain,scratch,finetune")
+    parser.add_argument("--baseline", choices=("act", "channels_first"), default="act",
+                        help="the reference policy: LeRobot's act, or claw_act with channels_last=false")
     parser.add_argument(
         "--threads", type=int, default=1, help="torch threads on CPU; 1 = time by thread CPU time"
     )
@@ -166,12 +191,14 @@ def main() -> None:
     print(
         f"device={args.device} threads={torch.get_num_threads()} clock={CLOCK.__name__} preset={args.preset} batch={args.batch_size} iters={args.iters}"
     )
+    ref = "act" if args.baseline == "act" else "NCHW"
+    print(f"reference: {'LeRobot act' if args.baseline == 'act' else 'claw_act --policy.channels_last=false'}")
     print(
-        f"{'stage':9s} {'act train ms':>12s} {'claw_act ms':>11s} {'ratio':>6s} | {'act select ms':>13s} {'claw_act ms':>11s} {'ratio':>6s}"
+        f"{'stage':9s} {ref + ' train ms':>12s} {'claw_act ms':>11s} {'ratio':>6s} | {ref + ' select ms':>13s} {'claw_act ms':>11s} {'ratio':>6s}"
     )
     generator = torch.Generator().manual_seed(0)
     for stage in args.stages.split(","):
-        cfg, act, claw = build(stage, args.preset, args.device)
+        cfg, act, claw = build(stage, args.preset, args.device, args.baseline)
         batch = make_batch(cfg, args.batch_size, generator)
         obs = {k: v[:1] for k, v in batch.items() if k.startswith("observation.")}
         pair = [act, claw]

@@ -208,6 +208,40 @@ def test_image_only_batch_works_where_act_fails():
     assert "observation.state" not in batch  # the caller's batch is not modified
 
 
+def test_channels_last_changes_the_layout_only():
+    """The default hands the backbone channels-last images; weights, state-dict keys, loss and
+    gradients are those of ACT's own layout (channels_last=false) to float rounding."""
+    torch.manual_seed(0)
+    batch = {
+        CAMERA: torch.rand(2, 3, 64, 64),
+        "observation.state": torch.randn(2, 2),
+        "action": torch.randn(2, 4, 2),
+        "action_is_pad": torch.zeros(2, 4, dtype=torch.bool),
+    }
+    nchw = ClawActPolicy(tiny_config("scratch", 2, True, channels_last=False))
+    nhwc = ClawActPolicy(tiny_config("scratch", 2, True))
+    assert nhwc.config.channels_last  # the default
+    nhwc.load_state_dict(nchw.state_dict())
+    assert list(nhwc.state_dict()) == list(nchw.state_dict())
+    seen = {}
+    for name, policy in (("nchw", nchw), ("nhwc", nhwc)):
+        body = next(iter(policy.model.backbone.children()))  # the stem conv, after the pre-hook
+        body.register_forward_pre_hook(lambda m, a, name=name: seen.__setitem__(name, a[0]))
+    losses, grads = [], []
+    for policy in (nchw, nhwc):
+        policy.eval()  # no dropout: the two forwards must agree
+        loss, _ = policy.forward(batch)
+        loss.backward()
+        losses.append(loss.detach())
+        grads.append(policy.model.backbone.conv1.weight.grad)
+    assert seen["nhwc"].is_contiguous(memory_format=torch.channels_last)
+    assert not seen["nchw"].is_contiguous(memory_format=torch.channels_last)
+    assert batch[CAMERA].is_contiguous()  # the caller's tensor is left as it was
+    torch.testing.assert_close(losses[1], losses[0], rtol=1e-5, atol=1e-6)
+    torch.testing.assert_close(grads[1], grads[0], rtol=1e-4, atol=1e-6)
+    assert all(t.is_contiguous() for t in nhwc.state_dict().values())  # safetensors saves it as is
+
+
 def test_pretrain_lowers_l1_and_predicts_unit_norm(pretrain_run, latent_dataset):
     ckpt, proc = pretrain_run
     losses = logged_losses(proc)

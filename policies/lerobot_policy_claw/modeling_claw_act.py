@@ -91,6 +91,9 @@ class ClawActPolicy(ACTPolicy):
             self.model.action_head.load_state_dict(head.state_dict())
         if config.backbone_frozen and hasattr(self.model, "backbone"):
             self.model.backbone.requires_grad_(False)
+        if config.channels_last and hasattr(self.model, "backbone"):
+            # A hook, not a wrapper module: the state-dict keys (and so every checkpoint) stay ACT's.
+            self.model.backbone.register_forward_pre_hook(_to_channels_last)
 
     @classmethod
     def from_pretrained(
@@ -197,6 +200,12 @@ class ClawActPolicy(ACTPolicy):
             logger.warning("claw_act load from %s: missing %s, unexpected %s", where, missing, unexpected)
         model.reinitialised_keys = list(missing)
         return model
+
+
+def _to_channels_last(module: nn.Module, args: tuple) -> tuple:
+    """Forward pre-hook: the backbone's image input in channels-last layout (the parameters stay as
+    they are, so the safetensors checkpoint is unchanged); oneDNN then runs the convolutions in NHWC."""
+    return (args[0].contiguous(memory_format=torch.channels_last), *args[1:])
 
 
 def _cut_backbone(model: nn.Module, layer: str) -> None:
