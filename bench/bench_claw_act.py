@@ -9,8 +9,9 @@ with synchronisation. Rows:
   pretrain  claw_act stage=pretrain (unit-sphere head, image-only) vs act on 32-d latent targets
   scratch   claw_act stage=scratch vs act on 2-d robot actions with robot state (identical nets)
   finetune  claw_act stage=finetune (frozen ResNet) vs act: informative, the frozen encoder is the point
-With `--baseline channels_first` the reference is claw_act itself with `channels_last=false` (same
-weights), so the ratio is what the channels-last backbone input buys; `--preset cpu` is claw-demo's
+With `--baseline channels_first` the timed policy is claw_act with `channels_last=true` and the
+reference the same claw_act with ACT's layout (the default; same weights), so the ratio is what
+the channels-last backbone input buys; `--preset cpu` is claw-demo's
 cpu-preset ACT (width 128, ResNet cut after layer2; claw_act only, so only with that baseline).
 
     .venv/bin/python bench/bench_claw_act.py [--iters 30] [--batch_size 4] [--preset small|medium|act|cpu] [--threads 1]
@@ -110,6 +111,7 @@ def build(stage: str, preset: str, device: str, baseline: str = "act"):
     torch.manual_seed(0)
     if baseline == "channels_first":
         ref = ClawActPolicy(replace(claw_cfg, channels_last=False)).to(device)
+        claw_cfg = replace(claw_cfg, channels_last=True)
     elif preset in CLAW_ONLY:
         raise SystemExit(f"--preset {preset} uses claw_act-only fields; run it with --baseline channels_first")
     else:
@@ -192,7 +194,8 @@ def main() -> None:
         f"device={args.device} threads={torch.get_num_threads()} clock={CLOCK.__name__} preset={args.preset} batch={args.batch_size} iters={args.iters}"
     )
     ref = "act" if args.baseline == "act" else "NCHW"
-    print(f"reference: {'LeRobot act' if args.baseline == 'act' else 'claw_act --policy.channels_last=false'}")
+    print("reference: " + ("LeRobot act" if args.baseline == "act"
+                           else "claw_act in ACT's layout; timed: claw_act --policy.channels_last=true"))
     print(
         f"{'stage':9s} {ref + ' train ms':>12s} {'claw_act ms':>11s} {'ratio':>6s} | {ref + ' select ms':>13s} {'claw_act ms':>11s} {'ratio':>6s}"
     )

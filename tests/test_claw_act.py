@@ -209,8 +209,8 @@ def test_image_only_batch_works_where_act_fails():
 
 
 def test_channels_last_changes_the_layout_only():
-    """The default hands the backbone channels-last images; weights, state-dict keys, loss and
-    gradients are those of ACT's own layout (channels_last=false) to float rounding."""
+    """channels_last=true hands the backbone channels-last images; weights, state-dict keys, loss and
+    gradients are those of ACT's own layout (the default) to float rounding."""
     torch.manual_seed(0)
     batch = {
         CAMERA: torch.rand(2, 3, 64, 64),
@@ -218,9 +218,9 @@ def test_channels_last_changes_the_layout_only():
         "action": torch.randn(2, 4, 2),
         "action_is_pad": torch.zeros(2, 4, dtype=torch.bool),
     }
-    nchw = ClawActPolicy(tiny_config("scratch", 2, True, channels_last=False))
-    nhwc = ClawActPolicy(tiny_config("scratch", 2, True))
-    assert nhwc.config.channels_last  # the default
+    nchw = ClawActPolicy(tiny_config("scratch", 2, True))
+    nhwc = ClawActPolicy(tiny_config("scratch", 2, True, channels_last=True))
+    assert not nchw.config.channels_last  # the default: ACT's layout
     nhwc.load_state_dict(nchw.state_dict())
     assert list(nhwc.state_dict()) == list(nchw.state_dict())
     seen = {}

@@ -52,10 +52,11 @@ class ClawActConfig(ACTConfig):
         optimizer_lr / optimizer_lr_backbone / optimizer_weight_decay: the paper's pretraining recipe
             (Adam, lr 1e-4): ACT's AdamW with weight decay 0 is Adam. Batch size 32 and 100 epochs are
             lerobot-train flags (`--batch_size=32 --steps=...`), see docs/claw_act.md.
-        channels_last: Hand the ResNet backbone its images in channels-last memory layout (the default).
-            Only the layout changes: the weights, the checkpoint and the outputs are the same to float
-            rounding (~1e-6), and oneDNN's convolutions run ~10 % faster per CPU training step
-            (bench/bench_claw_act.py). `false` gives ACT's own layout.
+        channels_last: Hand the ResNet backbone its images in channels-last memory layout. Only the
+            layout changes: the weights, the checkpoint and the outputs are the same to float rounding
+            (~1e-6). On a CPU it is ~10 % faster per train step with the backbone cut after `layer2`
+            (claw-demo's cpu preset sets it) and 25-40 % *slower* with ACT's full ResNet-18
+            (bench/bench_claw_act.py --baseline channels_first), so the default is ACT's own layout.
 
     All other fields are ACT's (see `ACTConfig`). `pretrained_backbone_weights` keeps ACT's ImageNet
     default; set it to `null` to work offline.
@@ -66,7 +67,7 @@ class ClawActConfig(ACTConfig):
     backbone_layer: str = "layer4"
     use_state: bool = True
     pretrain_targets: str = "latent"
-    channels_last: bool = True
+    channels_last: bool = False
 
     # Paper: Adam, lr 1e-4 (ACT's defaults are 1e-5 with weight decay 1e-4).
     optimizer_lr: float = 1e-4
