@@ -254,6 +254,9 @@ def main() -> None:
     p.add_argument("--wd", type=float, default=0.03)
     p.add_argument("--betas", type=float, nargs=2, default=(0.9, 0.99))
     p.add_argument("--warmup", type=int, default=50)
+    p.add_argument("--lr-schedule", default="constant", choices=["constant", "cosine"],
+                   help="after the warm-up: constant (the policy's default) or LeRobot's cosine decay")
+    p.add_argument("--lr-final-ratio", type=float, default=0.1, help="cosine: the last step's lr ÷ --lr")
     p.add_argument("--clip-grad", type=float, default=1.0)
     p.add_argument("--no-adversarial", action="store_true")
     p.add_argument("--adversarial-steps", type=int, default=None, help="δ schedule length (default: --steps)")
@@ -347,7 +350,15 @@ def main() -> None:
     else:
         params = [{"params": lam.parameters(), "lr": args.lr * args.lam_lr_mult}, {"params": wm.parameters()}]
     opt = torch.optim.AdamW(params, lr=args.lr, betas=tuple(args.betas), weight_decay=args.wd)
-    sched = torch.optim.lr_scheduler.LambdaLR(opt, lambda s: min(1.0, (s + 1) / max(1, args.warmup)))
+    def lr_factor(s: int) -> float:
+        warm = min(1.0, (s + 1) / max(1, args.warmup))
+        if args.lr_schedule == "constant" or s < args.warmup:
+            return warm
+        # LeRobot's cosine_decay_with_warmup (peak lr → lr × --lr-final-ratio over --steps, from step 0).
+        cos = 0.5 * (1 + math.cos(math.pi * min(s, args.steps) / args.steps))
+        return args.lr_final_ratio + (1 - args.lr_final_ratio) * cos
+
+    sched = torch.optim.lr_scheduler.LambdaLR(opt, lr_factor)
     adv_steps = args.adversarial_steps or (args.steps - args.adversarial_delay)
     print(f"params LAM {sum(q.numel() for q in lam.parameters()) / 1e3:.0f}k WM {sum(q.numel() for q in wm.parameters()) / 1e3:.0f}k; "
           f"{vars(args)}", flush=True)  # fmt: skip
