@@ -249,6 +249,8 @@ def main() -> None:
     p.add_argument("--steps", type=int, default=2000)
     p.add_argument("--eval-every", type=int, default=500)
     p.add_argument("--batch", type=int, default=16)
+    p.add_argument("--sampling", default="replacement", choices=["replacement", "epoch"],
+                   help="clip indices drawn with replacement, or a shuffled pass per epoch (lerobot-train's sampler)")
     p.add_argument("--lr", type=float, default=2e-3)
     p.add_argument("--lam-lr-mult", type=float, default=1.0)
     p.add_argument("--wd", type=float, default=0.03)
@@ -395,9 +397,16 @@ def main() -> None:
     start = time.perf_counter()
     acc, n = {}, 0
     report(0, "")
+    order, order_pos = torch.zeros(0, dtype=torch.long), 0
     for step in range(1, args.steps + 1):
         current_step = step
-        idx = torch.randint(len(train), (args.batch,), generator=gen)
+        if args.sampling == "epoch":  # lerobot-train's way: a fresh permutation per pass over the clips
+            if order_pos + args.batch > len(order):
+                order, order_pos = torch.randperm(len(train), generator=gen), 0
+            idx = order[order_pos : order_pos + args.batch]
+            order_pos += args.batch
+        else:
+            idx = torch.randint(len(train), (args.batch,), generator=gen)
         if args.oracle_z:
             batch_idx = idx
         if args.supervised:
