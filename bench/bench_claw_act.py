@@ -59,17 +59,13 @@ PRESETS = {
         n_action_steps=10,
     ),
     "act": dict(),  # LeRobot's ACT defaults (52 M parameters, chunk 100)
-    # claw_pipeline.presets._CPU_ACT, the claw-demo cpu preset's ACT.
-    "cpu": dict(
-        dim_model=128,
-        n_heads=4,
-        dim_feedforward=512,
-        n_encoder_layers=1,
-        n_decoder_layers=1,
-        n_vae_encoder_layers=1,
-        chunk_size=10,
-        n_action_steps=10,
-    ),
+}
+# claw_pipeline.presets._CPU_ACT, the claw-demo cpu preset's ACT: `small` twice as wide.
+PRESETS["cpu"] = {**PRESETS["small"], "dim_model": 128, "dim_feedforward": 512}
+# --baseline: (column label, what the reference policy is).
+REFERENCES = {
+    "act": ("act", "LeRobot act"),
+    "channels_first": ("NCHW", "claw_act in ACT's layout; timed: claw_act --policy.channels_last=true"),
 }
 # Fields LeRobot's ACT does not have, per preset (claw_act only).
 CLAW_ONLY = {"cpu": dict(backbone_layer="layer2")}
@@ -178,7 +174,7 @@ def main() -> None:
     parser.add_argument("--preset", choices=sorted(PRESETS), default="small")
     parser.add_argument("--device", default="cuda" if torch.cuda.is_available() else "cpu")
     parser.add_argument("--stages", default="pretrain,scratch,finetune")
-    parser.add_argument("--baseline", choices=("act", "channels_first"), default="act",
+    parser.add_argument("--baseline", choices=sorted(REFERENCES), default="act",
                         help="the reference policy: LeRobot's act, or claw_act with channels_last=false")
     parser.add_argument(
         "--threads", type=int, default=1, help="torch threads on CPU; 1 = time by thread CPU time"
@@ -193,18 +189,17 @@ def main() -> None:
     print(
         f"device={args.device} threads={torch.get_num_threads()} clock={CLOCK.__name__} preset={args.preset} batch={args.batch_size} iters={args.iters}"
     )
-    ref = "act" if args.baseline == "act" else "NCHW"
-    print("reference: " + ("LeRobot act" if args.baseline == "act"
-                           else "claw_act in ACT's layout; timed: claw_act --policy.channels_last=true"))
+    ref, described = REFERENCES[args.baseline]
+    print(f"reference: {described}")
     print(
         f"{'stage':9s} {ref + ' train ms':>12s} {'claw_act ms':>11s} {'ratio':>6s} | {ref + ' select ms':>13s} {'claw_act ms':>11s} {'ratio':>6s}"
     )
     generator = torch.Generator().manual_seed(0)
     for stage in args.stages.split(","):
-        cfg, act, claw = build(stage, args.preset, args.device, args.baseline)
+        cfg, reference, claw = build(stage, args.preset, args.device, args.baseline)
         batch = make_batch(cfg, args.batch_size, generator)
         obs = {k: v[:1] for k, v in batch.items() if k.startswith("observation.")}
-        pair = [act, claw]
+        pair = [reference, claw]
         train = [
             statistics.median(t) * 1e3
             for t in time_train(pair, [act_inputs(batch), batch], args.iters, args.device)

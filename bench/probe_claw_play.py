@@ -353,12 +353,11 @@ def main() -> None:
         params = [{"params": lam.parameters(), "lr": args.lr * args.lam_lr_mult}, {"params": wm.parameters()}]
     opt = torch.optim.AdamW(params, lr=args.lr, betas=tuple(args.betas), weight_decay=args.wd)
     def lr_factor(s: int) -> float:
-        warm = min(1.0, (s + 1) / max(1, args.warmup))
-        if args.lr_schedule == "constant" or s < args.warmup:
-            return warm
-        # LeRobot's cosine_decay_with_warmup (peak lr → lr × --lr-final-ratio over --steps, from step 0).
-        cos = 0.5 * (1 + math.cos(math.pi * min(s, args.steps) / args.steps))
-        return args.lr_final_ratio + (1 - args.lr_final_ratio) * cos
+        if args.lr_schedule == "cosine" and s >= args.warmup:
+            # LeRobot's cosine_decay_with_warmup (peak lr → lr × --lr-final-ratio over --steps, from step 0).
+            cos = 0.5 * (1 + math.cos(math.pi * s / args.steps))
+            return args.lr_final_ratio + (1 - args.lr_final_ratio) * cos
+        return min(1.0, (s + 1) / max(1, args.warmup))
 
     sched = torch.optim.lr_scheduler.LambdaLR(opt, lr_factor)
     adv_steps = args.adversarial_steps or (args.steps - args.adversarial_delay)
