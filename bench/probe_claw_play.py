@@ -26,6 +26,7 @@ Rendered play is cached under --cache (default /tmp/claw_play_cache).
 from __future__ import annotations
 
 import argparse
+import copy
 import math
 import time
 from pathlib import Path
@@ -225,6 +226,7 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--size", type=int, default=16)
     p.add_argument("--patch", type=int, default=4)
+    p.add_argument("--lam-patch", type=int, default=None, help="the LAM's patch side (default: --patch)")
     p.add_argument("--stride", type=int, default=1)
     p.add_argument("--c", type=int, default=2)
     p.add_argument("--lam-dim", type=int, default=48)
@@ -260,6 +262,9 @@ def main() -> None:
                    help="after the warm-up: constant (the policy's default) or LeRobot's cosine decay")
     p.add_argument("--lr-final-ratio", type=float, default=0.1, help="cosine: the last step's lr ÷ --lr")
     p.add_argument("--clip-grad", type=float, default=1.0)
+    p.add_argument("--ema-decay", type=float, nargs="*", default=[],
+                   help="also probe an exponential moving average of the LAM's weights at each of these decays "
+                        "(the live LAM trains as without; each report adds one line per decay)")
     p.add_argument("--no-adversarial", action="store_true")
     p.add_argument("--adversarial-steps", type=int, default=None, help="δ schedule length (default: --steps)")
     p.add_argument("--adversarial-delay", type=int, default=0,
@@ -315,7 +320,8 @@ def main() -> None:
 
     common = {"image_size": args.size, "patch_size": args.patch, "latent_dim": args.latent_dim}
     lam = LatentActionModel(dim=args.lam_dim, depth=args.lam_depth, heads=args.heads, tokens=args.lam_tokens,
-                           latent_norm=args.latent_norm, spatial_position=not args.no_lam_position, **common)
+                           latent_norm=args.latent_norm, spatial_position=not args.no_lam_position,
+                           **{**common, "patch_size": args.lam_patch or args.patch})
     wm = UViT(dim=args.wm_dim, depth=args.wm_depth, heads=args.heads, max_actions=max(args.c, 2),
               action_conditioning=args.conditioning, **common)  # fmt: skip
     model = CLAW(lam, wm, VPSDE(), target=args.target, residual_scale=args.residual_scale,
@@ -365,6 +371,18 @@ def main() -> None:
           f"{vars(args)}", flush=True)  # fmt: skip
 
     fixed = torch.randperm(len(train), generator=torch.Generator().manual_seed(2))[:32]
+    # EMA copies of the LAM, read by the probe only (warm-up min(d, (1 + s) / (10 + s)) against the
+    # bias of a young average; buffers, i.e. batch_l2's running statistics, are the live LAM's).
+    emas = {d: copy.deepcopy(lam).requires_grad_(False) for d in args.ema_decay}
+
+    def update_emas(s: int) -> None:
+        for d, ema in emas.items():
+            rate = 1.0 - min(d, (1 + s) / (10 + s))
+            with torch.no_grad():
+                for q_ema, q in zip(ema.parameters(), lam.parameters()):
+                    q_ema.lerp_(q, rate)
+                for b_ema, b in zip(ema.buffers(), lam.buffers()):
+                    b_ema.copy_(b)
 
     def report(step: int, logs: str) -> None:
         nonlocal batch_idx
@@ -379,6 +397,10 @@ def main() -> None:
             extra = "" if args.supervised else " | x0 PSNR true/shuf@0.5 {:.2f}/{:.2f}".format(*x0_meter(model, held))
         print(f"step {step:5d} {time.perf_counter() - start:5.0f}s {logs}| R² {fmt(m['action'])} | leak R² "
               f"{fmt(m['leak'])} | kNN R² {fmt(m['knn'])} | erank {float(m['erank']):.2f}{extra}", flush=True)  # fmt: skip
+        for d, ema in emas.items():
+            me = probe.measure(ema)
+            print(f"           EMA {d:g} | R² {fmt(me['action'])} | leak R² {fmt(me['leak'])} | "
+                  f"erank {float(me['erank']):.2f}", flush=True)
 
     batch_idx = torch.zeros(0, dtype=torch.long)
     if args.oracle_z:
@@ -424,6 +446,7 @@ def main() -> None:
         torch.nn.utils.clip_grad_norm_([q for g in opt.param_groups for q in g["params"]], args.clip_grad)
         opt.step()
         sched.step()
+        update_emas(step)
         for k in ("loss", "loss_cond", "loss_zonly"):
             if k in out:
                 acc[k] = acc.get(k, 0.0) + float(out[k].detach())
@@ -441,6 +464,10 @@ def main() -> None:
           f"{fmt(m['leak'])} (pixel {fmt(probe.pixel_leak)}) | kNN R² {fmt(m['knn'])} (pixel {fmt(probe.pixel_knn)}) "
           f"| erank {float(m['erank']):.2f}"
           + (f" | ΔPSNR {meters['delta_psnr']:.2f} leakage {meters['leakage_psnr']:.2f}" if sampled else ""), flush=True)  # fmt: skip
+    for d, ema in emas.items():
+        me = probe.measure(ema)
+        print(f"RESULT EMA {d:g} | R² xyz {fmt(me['action'])} | leak R² {fmt(me['leak'])} | kNN R² {fmt(me['knn'])} "
+              f"| erank {float(me['erank']):.2f}", flush=True)
     if probe_dec is not None:
         md = probe_dec.measure(lam)
         print(f"RESULT decoded probe | R² xyz {fmt(md['action'])} | pixel anchor {fmt(probe_dec.pixel)} | leak R² "
