@@ -274,6 +274,8 @@ def main() -> None:
                    help="control: the world model as a deterministic decoder (input zeros at t=1, output read as the target, MSE)")
     p.add_argument("--oracle-z", action="store_true",
                    help="world model fed the true actions as z (unit-norm embedding): can it use an action at all?")
+    p.add_argument("--oracle-drop", type=int, nargs="*", default=[],
+                   help="--oracle-z: zero these action dimensions (0 dx, 1 dy, 2 dz, 3 gripper) of the true z")
     p.add_argument("--train-episodes", type=int, default=20, help="per embodiment")
     p.add_argument("--play-steps", type=int, default=100)
     p.add_argument("--probe-episodes", type=int, default=16)
@@ -409,7 +411,8 @@ def main() -> None:
         def oracle_encode(frames: torch.Tensor) -> torch.Tensor:
             if len(frames) != len(batch_idx):  # meters on held-out clips: no true actions there
                 return F.normalize(torch.ones(*frames.shape[:1], frames.shape[1] - 1, args.latent_dim), dim=-1)
-            a = targets[batch_idx]  # (B, c, 4)
+            a = targets[batch_idx].clone()  # (B, c, 4)
+            a[..., args.oracle_drop] = 0.0
             ones = torch.ones(*a.shape[:2], 1)
             return F.normalize(torch.cat([2.0 * a, ones, pad.expand(*a.shape[:2], -1)], dim=-1), dim=-1)
 
