@@ -16,6 +16,9 @@ instead: the ceiling of this LAM at this budget.
 `--train-from <claw-demo>/datasets/play` / `--probe-from <claw-demo>/datasets/probe_play_ur5e`
 train / probe on the decoded AV1 video of claw-demo's datasets (the same seeds, so the same
 episodes) instead of the rendered arrays: what lerobot-train and claw-diagnose see.
+`--ema-decay` also probes weight averages of the LAM (the live run is unchanged: paired);
+`--oracle-z --oracle-drop I` feeds the world model the true action with dimension I zeroed, to
+measure what each action axis is worth to it (docs/log-2026-12-17.md, section 7).
 
     OMP_NUM_THREADS=1 .venv/bin/python bench/probe_claw_play.py --steps 2000
     OMP_NUM_THREADS=1 .venv/bin/python bench/probe_claw_play.py --steps 2000 --lam-tokens fusion --supervised
