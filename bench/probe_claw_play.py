@@ -326,7 +326,7 @@ def main() -> None:
     common = {"image_size": args.size, "patch_size": args.patch, "latent_dim": args.latent_dim}
     lam = LatentActionModel(dim=args.lam_dim, depth=args.lam_depth, heads=args.heads, tokens=args.lam_tokens,
                            latent_norm=args.latent_norm, spatial_position=not args.no_lam_position,
-                           **{**common, "patch_size": args.lam_patch or args.patch})
+                           **common | {"patch_size": args.lam_patch or args.patch})
     wm = UViT(dim=args.wm_dim, depth=args.wm_depth, heads=args.heads, max_actions=max(args.c, 2),
               action_conditioning=args.conditioning, **common)  # fmt: skip
     model = CLAW(lam, wm, VPSDE(), target=args.target, residual_scale=args.residual_scale,
@@ -424,16 +424,17 @@ def main() -> None:
     start = time.perf_counter()
     acc, n = {}, 0
     report(0, "")
-    order, order_pos = torch.zeros(0, dtype=torch.long), 0
-    for step in range(1, args.steps + 1):
+    def batches():
+        """Clip indices per step: draws with replacement, or lerobot-train's way, a fresh permutation
+        per pass over the clips (a pass's last partial batch is dropped)."""
+        while True:
+            if args.sampling == "replacement":
+                yield torch.randint(len(train), (args.batch,), generator=gen)
+                continue
+            yield from torch.randperm(len(train), generator=gen).split(args.batch)[: len(train) // args.batch]
+
+    for step, idx in zip(range(1, args.steps + 1), batches()):
         current_step = step
-        if args.sampling == "epoch":  # lerobot-train's way: a fresh permutation per pass over the clips
-            if order_pos + args.batch > len(order):
-                order, order_pos = torch.randperm(len(train), generator=gen), 0
-            idx = order[order_pos : order_pos + args.batch]
-            order_pos += args.batch
-        else:
-            idx = torch.randint(len(train), (args.batch,), generator=gen)
         if args.oracle_z:
             batch_idx = idx
         if args.supervised:
