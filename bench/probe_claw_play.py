@@ -430,8 +430,8 @@ def main() -> None:
         while True:
             if args.sampling == "replacement":
                 yield torch.randint(len(train), (args.batch,), generator=gen)
-                continue
-            yield from torch.randperm(len(train), generator=gen).split(args.batch)[: len(train) // args.batch]
+            else:
+                yield from torch.randperm(len(train), generator=gen).split(args.batch)[: len(train) // args.batch]
 
     for step, idx in zip(range(1, args.steps + 1), batches()):
         current_step = step

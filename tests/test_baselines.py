@@ -293,10 +293,10 @@ def test_relabel_and_diagnose_on_lapo_and_adaworld(tmp_path, lapo_run, adaworld_
             codebook = policy.model.lam.quantizer.codebook  # (G, K, d)
             for g in range(2):
                 part = torch.from_numpy(z[:, 16 * g : 16 * (g + 1)])
-                # Exact differences, not torch.cdist: its matmul form (|x|² + |y|² − 2x·y) is off by
-                # ~1e-3 for entries of norm ~2.5, which failed this check on exact codes.
-                gap = (part[:, None, :] - codebook[g][None]).abs().amax(-1).min(-1).values
-                assert (gap < 1e-5).all(), gap.max()
+                # Exact distances: cdist's default matmul form (|x|² + |y|² − 2x·y) is off by ~1e-3
+                # for entries of norm ~2.5, which failed this check on exact codes.
+                dist = torch.cdist(part, codebook[g], compute_mode="donot_use_mm_for_euclid_dist")
+                assert (dist.min(-1).values < 1e-5).all()
         else:  # the frozen LAM's posterior means
             assert policy.model.lam.frozen and not any(p.requires_grad for p in policy.model.lam.parameters())
         meters = tmp_path / f"{name}.json"
