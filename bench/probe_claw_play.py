@@ -23,7 +23,7 @@ measure what each action axis is worth to it (docs/log-2026-12-17.md, section 7)
     OMP_NUM_THREADS=1 .venv/bin/python bench/probe_claw_play.py --steps 2000
     OMP_NUM_THREADS=1 .venv/bin/python bench/probe_claw_play.py --steps 2000 --lam-tokens fusion --supervised
 
-Rendered play is cached under --cache (default /tmp/claw_play_cache).
+Rendered play is cached under --cache (default /tmp/claw_play_cache), one file per MuJoCo version.
 """
 
 from __future__ import annotations
@@ -50,7 +50,9 @@ PROBE_SEED = 900_000
 
 def render_play(embodiment: str, first_seed: int, episodes: int, steps: int, cache: Path) -> dict[str, np.ndarray]:
     """frames (E, T, 64, 64, 3) uint8, actions (E, T, 4) (action t moves frame t to t+1), ee (E, T, 3)."""
-    path = cache / f"{embodiment}-{first_seed}-{episodes}x{steps}.npz"
+    import mujoco  # another MuJoCo release simulates other play from the same seeds: never mix their caches
+
+    path = cache / f"{embodiment}-{first_seed}-{episodes}x{steps}-mujoco{mujoco.__version__}.npz"
     if path.exists():
         return dict(np.load(path))
     from claw_sim.env import ClawTabletopEnv
