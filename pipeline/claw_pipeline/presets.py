@@ -134,18 +134,23 @@ PRESETS: dict[str, Preset] = {
         # optimiser (docs/model.md, "Learning at CPU scale"), plus the CPU recipe of docs/model.md,
         # "Latents that carry the action": pairs 3 frames apart (1-2 px of arm motion at 16x16), fused
         # LAM tokens, batch-standardised latents, adaLN z-conditioning, the residual target and
-        # v-prediction, and from step 1000 a LAM that sees each clip randomly shifted by up to 2 px
+        # v-prediction, and from step 500 a LAM that sees each clip randomly shifted by up to 2 px
         # (the motion survives, the arm's place does not). Each is a flag whose default is the
-        # paper's; the table there says what each one bought on held-out play.
-        claw_steps=5000,
-        claw_batch_size=16,
+        # paper's; the table there says what each one bought on held-out play. Batch 32 for 2,500
+        # steps (the 80,000 clips of 5,000 steps at 16, the shift from the same clip count): the
+        # stage takes about a fifth less lerobot-train wall on two CPU cores, and the action probe
+        # is higher on each of five paired lerobot-train seeds, 0.44 ± 0.02 against 0.41 ± 0.03
+        # (docs/log-2026-12-17.md, section 10).
+        claw_steps=2500,
+        claw_batch_size=32,
         claw_args=("--policy.preset=small", "--policy.image_size=16", "--policy.lam_dim=48", "--policy.lam_depth=2",
                    "--policy.wm_dim=64", "--policy.wm_depth=2", "--policy.num_action_tokens=2",
                    "--policy.optimizer_lr=2e-3", "--policy.optimizer_betas=[0.9,0.99]",
                    "--policy.num_sampling_steps=20", *_LATENT_ACTION_RECIPE,
-                   # The LAM's view is shifted from step 1000 on, once the world model uses z at all
-                   # (docs/model.md: 0.45 ± 0.02 action R² over 3 seeds, 0.42 ± 0.03 from step 1500).
-                   "--policy.lam_shift_start_step=1000"),
+                   # The LAM's view is shifted from step 500 on (16,000 clips at batch 32), once the
+                   # world model uses z at all (docs/model.md: at batch 16 from step 1000, 0.45 ± 0.02
+                   # action R² over 3 seeds; 0.42 ± 0.03 from step 1500; 0.40 from step 500).
+                   "--policy.lam_shift_start_step=500"),
         # docs/claw_act.md, "What made scratch learn": on the table layouts the tiny ACT cut after
         # ResNet layer2 (an 8x8 map, 814 K parameters) learns Push and Push-and-Cover from 20 demos in
         # 2000 steps (0.70 / 0.60 on held-out seeds); 300 steps of the layer4 ACT learned nothing.
