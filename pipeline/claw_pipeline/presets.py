@@ -136,12 +136,14 @@ PRESETS: dict[str, Preset] = {
         # LAM tokens, batch-standardised latents, adaLN z-conditioning, the residual target and
         # v-prediction, and from step 500 a LAM that sees each clip randomly shifted by up to 2 px
         # (the motion survives, the arm's place does not). Each is a flag whose default is the
-        # paper's; the table there says what each one bought on held-out play. Batch 32 for 2,500
-        # steps (the 80,000 clips of 5,000 steps at 16, the shift from the same clip count): the
-        # stage takes about a fifth less lerobot-train wall on two CPU cores, and the action probe
-        # is higher on each of five paired lerobot-train seeds, 0.44 ± 0.02 against 0.41 ± 0.03
-        # (docs/log-2026-12-17.md, section 10).
-        claw_steps=2500,
+        # paper's; the table there says what each one bought on held-out play. Batch 32 for 3,000
+        # steps: at 2,500 (the 80,000 clips of 5,000 steps at 16) the action probe is higher than at
+        # batch 16 on each of five paired lerobot-train seeds, 0.445 ± 0.019 against 0.408 ± 0.025,
+        # and the stage takes a fifth less wall; 500 more steps give 0.467 ± 0.036 on the same seeds
+        # (four of five higher) at about the old batch-16 stage's wall, and on three probe-script
+        # seeds the adversary then leaks less than No-Adv on every seed (docs/log-2026-12-17.md,
+        # sections 10-11).
+        claw_steps=3000,
         claw_batch_size=32,
         claw_args=("--policy.preset=small", "--policy.image_size=16", "--policy.lam_dim=48", "--policy.lam_depth=2",
                    "--policy.wm_dim=64", "--policy.wm_depth=2", "--policy.num_action_tokens=2",
