@@ -145,6 +145,13 @@ def test_presets_and_pipeline_commands(tmp_path):
     assert any("IMAGENET1K_V1" in a for a in next(s for s in gpu.stages() if s.name == "scratch_push_duck").command)
     # Every command is a console script of this venv.
     assert all(Path(s.command[0]).parent == Path(sys.executable).parent for s in stages.values())
+    # The cpu preset decodes the CLAW stage's clips in a DataLoader worker; ACT stages load in-process;
+    # --claw_num_workers overrides the preset.
+    cpu = {s.name: s.command for s in Pipeline(DemoConfig(output_dir=tmp_path)).stages()}
+    assert get_preset("cpu").claw_num_workers == 1
+    assert "--num_workers=1" in cpu["train_claw"] and "--num_workers=0" in cpu["scratch_push_duck"]
+    inproc = {s.name: s.command for s in Pipeline(DemoConfig(output_dir=tmp_path, claw_num_workers=0)).stages()}
+    assert "--num_workers=0" in inproc["train_claw"]
 
 
 def test_parallel_jobs_overlap_and_respect_dependencies(tmp_path):

@@ -65,6 +65,7 @@ class DemoConfig:
     demo_episodes: int | None = None
     eval_episodes: int | None = None
     claw_steps: int | None = None
+    claw_num_workers: int | None = None  # DataLoader workers of the CLAW stage (cpu preset: 1)
     pretrain_steps: int | None = None
     finetune_steps: int | None = None
     scratch_steps: int | None = None
@@ -90,7 +91,8 @@ class DemoConfig:
         preset = get_preset("quick" if self.quick else self.preset)
         preset = preset.with_overrides(
             play_episodes=self.play_episodes, probe_play_episodes=self.probe_play_episodes, demo_episodes=self.demo_episodes, eval_episodes=self.eval_episodes,
-            claw_steps=self.claw_steps, pretrain_steps=self.pretrain_steps, finetune_steps=self.finetune_steps,
+            claw_steps=self.claw_steps, claw_num_workers=self.claw_num_workers,
+            pretrain_steps=self.pretrain_steps, finetune_steps=self.finetune_steps,
             scratch_steps=self.scratch_steps, device=self.device, layout=self.layout,
         )
         from claw_sim.tasks import LAYOUTS
@@ -142,7 +144,8 @@ class Pipeline:
         self.rrd = self.root / "viz" / "claw_demo.rrd"
 
     # --- command builders -------------------------------------------------------------------------
-    def _train(self, out: Path, dataset: tuple[str, Path], steps: int, batch: int, policy: list[str]) -> list[str]:
+    def _train(self, out: Path, dataset: tuple[str, Path], steps: int, batch: int, policy: list[str],
+               workers: int = 0) -> list[str]:
         # No --dataset.video_backend: LeRobot's default decoder (torchcodec when its FFmpeg libraries
         # load, as after .ci/bootstrap; else pyav) decodes these videos in half pyav's time, which is
         # a third to a half of a CPU ACT step (docs/claw_act.md).
@@ -150,7 +153,7 @@ class Pipeline:
             cli("lerobot-train"), *policy,
             f"--dataset.repo_id={dataset[0]}", f"--dataset.root={dataset[1]}",
             f"--output_dir={out}", f"--steps={steps}", f"--batch_size={batch}", f"--save_freq={steps}",
-            f"--log_freq={max(1, min(50, steps // 10))}", "--num_workers=0", f"--seed={self.cfg.seed}",
+            f"--log_freq={max(1, min(50, steps // 10))}", f"--num_workers={workers}", f"--seed={self.cfg.seed}",
             f"--policy.device={self.p.device}", "--policy.push_to_hub=false", "--wandb.enable=false",
         ]
 
@@ -234,7 +237,8 @@ class Pipeline:
         s.append(Stage("train_claw", f"train claw ({p.claw_steps} steps)", self.claw_run,
                        self._train(self.claw_run, self.merged, p.claw_steps, p.claw_batch_size,
                                    ["--policy.type=claw", *p.claw_args,
-                                    f"--policy.adversarial_steps={p.claw_steps}"]),  # δ reaches its cap at the end
+                                    f"--policy.adversarial_steps={p.claw_steps}"],  # δ reaches its cap at the end
+                                   workers=p.claw_num_workers),
                        check=_ckpt_check(self.claw_run), deps=(play_stage,)))
         claw_ckpt = self.claw_run / CKPT
         s.append(Stage("diagnose_claw", "claw-diagnose (ΔPSNR, leakage, latent spread)", self.diagnostics,

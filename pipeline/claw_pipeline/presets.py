@@ -50,6 +50,10 @@ class Preset:
     # layouts the CLAW results were measured on. `table` because behaviour cloning from 20 demos
     # generalises there and not on `wide` (bench/probe_bc_privileged.py).
     layout: str = "table"
+    # DataLoader worker processes of the CLAW stage's lerobot-train (`--num_workers`). 0 decodes the
+    # clips in the training process; 1 decodes the next batches on another core while this one trains
+    # (on 2 cores a third of a CPU CLAW step is LeRobot's data loading, docs/log-2026-12-17.md, section 12).
+    claw_num_workers: int = 0
 
     def with_overrides(self, **kwargs) -> Preset:
         """A copy with the non-None keyword values replaced."""
@@ -106,6 +110,7 @@ PRESETS: dict[str, Preset] = {
         eval_episode_length=30,
         claw_steps=4,
         claw_batch_size=4,
+        claw_num_workers=1,  # the cpu preset's data path, so CI runs it
         # The small preset shrunk further: the point is that every stage runs, not what it learns.
         claw_args=("--policy.preset=small", "--policy.lam_dim=32", "--policy.lam_depth=1", "--policy.lam_heads=2",
                    "--policy.wm_dim=32", "--policy.wm_depth=2", "--policy.wm_heads=2", "--policy.num_sampling_steps=4",
@@ -142,9 +147,12 @@ PRESETS: dict[str, Preset] = {
         # and the stage takes a fifth less wall; 500 more steps give 0.467 ± 0.036 on the same seeds
         # (four of five higher) at about the old batch-16 stage's wall, and on three probe-script
         # seeds the adversary then leaks less than No-Adv on every seed (docs/log-2026-12-17.md,
-        # sections 10-11).
+        # sections 10-11). One DataLoader worker decodes the clips beside the step: the same action
+        # probe (0.469 ± 0.012 over five more seeds) in 500 s of lerobot-train alone instead of 693 s;
+        # 4,000 steps in that time were lower on each of three seeds (section 12).
         claw_steps=3000,
         claw_batch_size=32,
+        claw_num_workers=1,
         claw_args=("--policy.preset=small", "--policy.image_size=16", "--policy.lam_dim=48", "--policy.lam_depth=2",
                    "--policy.wm_dim=64", "--policy.wm_depth=2", "--policy.num_action_tokens=2",
                    "--policy.optimizer_lr=2e-3", "--policy.optimizer_betas=[0.9,0.99]",
