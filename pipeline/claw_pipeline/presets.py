@@ -141,23 +141,24 @@ PRESETS: dict[str, Preset] = {
         # LAM tokens, batch-standardised latents, adaLN z-conditioning, the residual target and
         # v-prediction, and from step 500 a LAM that sees each clip randomly shifted by up to 2 px
         # (the motion survives, the arm's place does not). Each is a flag whose default is the
-        # paper's; the table there says what each one bought on held-out play. Batch 32 for 3,000
-        # steps: at 2,500 (the 80,000 clips of 5,000 steps at 16) the action probe is higher than at
+        # paper's; the table there says what each one bought on held-out play. Batch 32 (now 48) for
+        # 3,000 steps: at 2,500 (the 80,000 clips of 5,000 steps at 16) the action probe is higher than at
         # batch 16 on each of five paired lerobot-train seeds, 0.445 ± 0.019 against 0.408 ± 0.025,
         # and the stage takes a fifth less wall; 500 more steps give 0.467 ± 0.036 on the same seeds
         # (four of five higher) at about the old batch-16 stage's wall, and on three probe-script
         # seeds the adversary then leaks less than No-Adv on every seed (docs/log-2026-12-17.md,
         # sections 10-11). One DataLoader worker decodes the clips beside the step: the same action
         # probe (0.469 ± 0.012 over five more seeds) in 500 s of lerobot-train alone instead of 693 s;
-        # 4,000 steps in that time were lower on each of three seeds (section 12).
+        # 4,000 steps in that time were lower on each of three seeds, batch 48 at 3,000 steps higher
+        # on each (0.490 ± 0.010 against 0.467 ± 0.010 on the same seeds) in 575 s alone (section 12).
         claw_steps=3000,
-        claw_batch_size=32,
+        claw_batch_size=48,
         claw_num_workers=1,
         claw_args=("--policy.preset=small", "--policy.image_size=16", "--policy.lam_dim=48", "--policy.lam_depth=2",
                    "--policy.wm_dim=64", "--policy.wm_depth=2", "--policy.num_action_tokens=2",
                    "--policy.optimizer_lr=2e-3", "--policy.optimizer_betas=[0.9,0.99]",
                    "--policy.num_sampling_steps=20", *_LATENT_ACTION_RECIPE,
-                   # The LAM's view is shifted from step 500 on (16,000 clips at batch 32), once the
+                   # The LAM's view is shifted from step 500 on (24,000 clips at batch 48), once the
                    # world model uses z at all (docs/model.md: at batch 16 from step 1000, 0.45 ± 0.02
                    # action R² over 3 seeds; 0.42 ± 0.03 from step 1500; 0.40 from step 500).
                    "--policy.lam_shift_start_step=500"),
