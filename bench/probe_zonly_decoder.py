@@ -19,6 +19,9 @@ across pairs:
 Anchors in the same run: `next_frame_pca` (z = PCA(latent_dim) of x_{i+s} itself, standardised and
 unit-normalised like `batch_l2`: a latent that is all leak) and `frame_diff_pca` (the same on
 x_{i+s} - o_i, the pixel anchor of the action probe); their shuffled twin is 0 by construction.
+`--action-anchor` adds `true_action`: z = the pair's true mean action (standardised, zero-padded to
+latent_dim), what a latent that is exactly the action and nothing else lets a z-only decoder gain
+(the gain a leak-free z still has: the action says something about where things are).
 
     OMP_NUM_THREADS=1 .venv/bin/python bench/probe_zonly_decoder.py \\
         --checkpoint <run>/checkpoints/last/pretrained_model \\
@@ -36,7 +39,7 @@ from pathlib import Path
 import numpy as np
 import torch
 import torch.nn.functional as F  # noqa: N812
-from lerobot_policy_claw.action_probe import _FrameReader, pair_starts
+from lerobot_policy_claw.action_probe import _FrameReader, pair_starts, pair_targets
 
 from lerobot_claw import psnr
 from lerobot_claw.probes import pca_apply, pca_fit
@@ -56,13 +59,15 @@ def load(checkpoint: str):
 
 
 @torch.no_grad()
-def pairs(policy, pre, repo_id: str, root: str, max_pairs: int) -> torch.Tensor:
-    """Every (o_i, o_{i+s}) pair inside an episode, evenly subsampled: (N, 2, 3, S, S) in [-1, 1]."""
+def pairs(policy, pre, repo_id: str, root: str, max_pairs: int) -> tuple[torch.Tensor, torch.Tensor | None]:
+    """Every (o_i, o_{i+s}) pair inside an episode, evenly subsampled: (N, 2, 3, S, S) in [-1, 1], and
+    the mean action of each pair's window (N, A) when the dataset has an `action` column (else None)."""
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
     ds = LeRobotDataset(repo_id, root=root)
     stride, key = int(policy.config.frame_stride), policy.image_key
-    cols = ds.hf_dataset.select_columns(["episode_index", "frame_index", "timestamp"]).with_format("numpy")[:]
+    wanted = ["episode_index", "frame_index", "timestamp"] + (["action"] if "action" in ds.meta.features else [])
+    cols = ds.hf_dataset.select_columns(wanted).with_format("numpy")[:]
     cols = {k: np.asarray(v) for k, v in cols.items()}
     starts = pair_starts(cols["episode_index"], cols["frame_index"], stride, max_pairs)
     reader, out = _FrameReader(ds, key, None), []
@@ -73,7 +78,14 @@ def pairs(policy, pre, repo_id: str, root: str, max_pairs: int) -> torch.Tensor:
         where = {int(r): j for j, r in enumerate(need)}
         pair = torch.stack([frames[[where[int(r)] for r in mine]], frames[[where[int(r) + stride] for r in mine]]], 1)
         out.append(policy._to_model(pre({key: pair})[key].cpu()))
-    return torch.cat(out)
+    # Rows of `out` follow `starts` grouped by episode, which is row order (episodes are contiguous).
+    order = np.concatenate([starts[cols["episode_index"][starts] == ep]
+                            for ep in dict.fromkeys(cols["episode_index"][starts].tolist())])
+    actions = None
+    if "action" in cols:
+        a = torch.as_tensor(np.stack(cols["action"]), dtype=torch.float64).reshape(len(cols["action"]), -1)
+        actions = pair_targets(a, order, stride).float()
+    return torch.cat(out), actions
 
 
 def unit(x: torch.Tensor, mean: torch.Tensor, std: torch.Tensor) -> torch.Tensor:
@@ -145,14 +157,18 @@ def main() -> None:
     ap.add_argument("--num-steps", type=int, default=20, help="PF-ODE steps of the sampled PSNR")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--anchors", action="store_true", help="also train the next-frame and frame-difference PCA anchors")
+    ap.add_argument("--action-anchor", action="store_true",
+                    help="also train on z = the pair's true mean action (standardised, zero-padded): a latent that "
+                         "is the action and nothing else; needs an `action` column in both datasets")
+    ap.add_argument("--only-anchors", action="store_true", help="skip the checkpoint's own latents (anchors only)")
     ap.add_argument("--own", action="store_true", help="also score the checkpoint's own world model (its z-only pass)")
     ap.add_argument("--output", type=Path)
     args = ap.parse_args()
     torch.set_num_threads(1)
 
     policy, pre = load(args.checkpoint)
-    tr = pairs(policy, pre, args.train_repo_id, args.train_root, args.max_pairs)
-    te = pairs(policy, pre, args.test_repo_id, args.test_root, args.max_pairs)
+    tr, a_tr = pairs(policy, pre, args.train_repo_id, args.train_root, args.max_pairs)
+    te, a_te = pairs(policy, pre, args.test_repo_id, args.test_root, args.max_pairs)
     print(f"pairs: train {len(tr)}, test {len(te)}  (stride {policy.config.frame_stride}, {tr.shape[-1]} px)")
     with torch.no_grad():
         z_tr = torch.cat([policy.model.encode(tr[i:i + 256]) for i in range(0, len(tr), 256)])[:, 0]
@@ -167,6 +183,18 @@ def main() -> None:
             mu, sd = p_tr.mean(0), p_tr.std(0).clamp_min(1e-8)
             latents[name] = (unit(p_tr, mu, sd).float(), unit(p_te, mu, sd).float())
 
+    if args.action_anchor:
+        if a_tr is None or a_te is None:
+            raise SystemExit("--action-anchor needs an `action` column in both datasets: train on the play "
+                             "recorded with its actions (<claw-demo>/datasets/play_actions, local/claw_demo_play_actions)")
+        mu, sd = a_tr.mean(0), a_tr.std(0).clamp_min(1e-8)
+
+        def embed(a: torch.Tensor) -> torch.Tensor:  # standardised true action, zero-padded to latent_dim
+            return F.pad((a - mu) / sd / math.sqrt(a.shape[1]), (0, k - a.shape[1]))
+
+        latents["true_action"] = (embed(a_tr), embed(a_te))
+        if args.only_anchors:
+            del latents["claw"]
     results: dict[str, dict] = {}
     if args.own:
         results["own_world_model"] = score(policy.model, z_te, y_te, args.num_steps, args.seed)
@@ -180,7 +208,7 @@ def main() -> None:
     results["adversarial"] = bool(policy.config.adversarial)
     if args.output:
         args.output.write_text(json.dumps(results, indent=2) + "\n")
-    if math.isnan(results["claw"]["leak_psnr"]):
+    if any(math.isnan(r["leak_psnr"]) for n, r in results.items() if n not in ("args", "adversarial")):
         raise SystemExit("non-finite result")
 
 
