@@ -78,13 +78,11 @@ def pairs(policy, pre, repo_id: str, root: str, max_pairs: int) -> tuple[torch.T
         where = {int(r): j for j, r in enumerate(need)}
         pair = torch.stack([frames[[where[int(r)] for r in mine]], frames[[where[int(r) + stride] for r in mine]]], 1)
         out.append(policy._to_model(pre({key: pair})[key].cpu()))
-    # Rows of `out` follow `starts` grouped by episode, which is row order (episodes are contiguous).
-    order = np.concatenate([starts[cols["episode_index"][starts] == ep]
-                            for ep in dict.fromkeys(cols["episode_index"][starts].tolist())])
+    # Episodes are contiguous and `starts` ascending, so the rows of `out` are in `starts` order.
     actions = None
     if "action" in cols:
         a = torch.as_tensor(np.stack(cols["action"]), dtype=torch.float64).reshape(len(cols["action"]), -1)
-        actions = pair_targets(a, order, stride).float()
+        actions = pair_targets(a, starts, stride).float()
     return torch.cat(out), actions
 
 
@@ -129,12 +127,12 @@ def score(model, z_te: torch.Tensor, y_te: torch.Tensor, num_steps: int, seed: i
     x_t = model.sde.add_noise(y, t, noise)
     target = model.output_target(y, noise, t)
     first = torch.zeros_like(y_te)  # unused by a z-only prediction
+    sample_noise = torch.randn(y.shape, generator=torch.Generator().manual_seed(seed + 1))
     losses, psnrs = {}, {}
     for name, z in (("true", z_te), ("shuffled", z_te[perm])):
         out = torch.cat([model.world_model(x_t[i:i + 256], t[i:i + 256], z[i:i + 256, None], None)
                          for i in range(0, n, 256)])
         losses[name] = float(model._eps_loss(out, target, model.time_weight(t)))
-        sample_noise = torch.randn(y.shape, generator=torch.Generator().manual_seed(seed + 1))
         pred = torch.cat([model.predict(first[i:i + 256], z[i:i + 256, None], num_steps=num_steps, with_cond=False,
                                         noise=sample_noise[i:i + 256]) for i in range(0, n, 256)])
         psnrs[name] = float(psnr(pred, y).mean())
@@ -193,8 +191,8 @@ def main() -> None:
             return F.pad((a - mu) / sd / math.sqrt(a.shape[1]), (0, k - a.shape[1]))
 
         latents["true_action"] = (embed(a_tr), embed(a_te))
-        if args.only_anchors:
-            del latents["claw"]
+    if args.only_anchors:
+        del latents["claw"]
     results: dict[str, dict] = {}
     if args.own:
         results["own_world_model"] = score(policy.model, z_te, y_te, args.num_steps, args.seed)
@@ -204,11 +202,12 @@ def main() -> None:
         model = train_decoder(policy.config, a, y_tr, args.steps, args.batch, args.lr, args.seed)
         results[name] = {**score(model, b, y_te, args.num_steps, args.seed), "train_s": round(time.time() - t0, 1)}
         print(name, json.dumps({k: round(v, 4) for k, v in results[name].items()}), flush=True)
+    finite = all(math.isfinite(r["leak_psnr"]) for r in results.values())
     results["args"] = {k: (str(v) if isinstance(v, Path) else v) for k, v in vars(args).items()}
     results["adversarial"] = bool(policy.config.adversarial)
     if args.output:
         args.output.write_text(json.dumps(results, indent=2) + "\n")
-    if any(math.isnan(r["leak_psnr"]) for n, r in results.items() if n not in ("args", "adversarial")):
+    if not finite:
         raise SystemExit("non-finite result")
 
 
