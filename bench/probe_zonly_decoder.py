@@ -39,10 +39,9 @@ from pathlib import Path
 import numpy as np
 import torch
 import torch.nn.functional as F  # noqa: N812
-from lerobot_policy_claw.action_probe import _FrameReader, pair_starts, pair_targets
+from lerobot_policy_claw.action_probe import pair_starts, pair_targets, probe_columns, probe_pair_chunks
 
-from lerobot_claw import psnr
-from lerobot_claw.probes import pca_apply, pca_fit
+from lerobot_claw import pca_apply, pca_fit, score_zonly_decoder, train_zonly_decoder
 
 
 def load(checkpoint: str):
@@ -65,20 +64,12 @@ def pairs(policy, pre, repo_id: str, root: str, max_pairs: int) -> tuple[torch.T
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
     ds = LeRobotDataset(repo_id, root=root)
-    stride, key = int(policy.config.frame_stride), policy.image_key
+    stride = int(policy.config.frame_stride)
     wanted = ["episode_index", "frame_index", "timestamp"] + (["action"] if "action" in ds.meta.features else [])
-    cols = ds.hf_dataset.select_columns(wanted).with_format("numpy")[:]
-    cols = {k: np.asarray(v) for k, v in cols.items()}
+    cols = probe_columns(ds, wanted)
     starts = pair_starts(cols["episode_index"], cols["frame_index"], stride, max_pairs)
-    reader, out = _FrameReader(ds, key, None), []
-    for ep in dict.fromkeys(cols["episode_index"][starts].tolist()):
-        mine = starts[cols["episode_index"][starts] == ep]
-        need = np.unique(np.concatenate([mine, mine + stride]))
-        frames = reader.episode(ep, need, cols["timestamp"][need])
-        where = {int(r): j for j, r in enumerate(need)}
-        pair = torch.stack([frames[[where[int(r)] for r in mine]], frames[[where[int(r) + stride] for r in mine]]], 1)
-        out.append(policy._to_model(pre({key: pair})[key].cpu()))
-    # Episodes are contiguous and `starts` ascending, so the rows of `out` are in `starts` order.
+    # The chunks come in `starts` order.
+    out = [policy._to_model(pair.cpu()) for pair in probe_pair_chunks(policy, pre, ds, starts, cols, stride, None)]
     actions = None
     if "action" in cols:
         a = torch.as_tensor(np.stack(cols["action"]), dtype=torch.float64).reshape(len(cols["action"]), -1)
@@ -91,54 +82,11 @@ def unit(x: torch.Tensor, mean: torch.Tensor, std: torch.Tensor) -> torch.Tensor
 
 
 def train_decoder(config, z_tr: torch.Tensor, y_tr: torch.Tensor, steps: int, batch: int, lr: float, seed: int):
-    """A fresh world model of the checkpoint's architecture, trained on the z-only task only."""
+    """A fresh world model of the checkpoint's architecture (init seeded by `seed`), trained on the z-only task only."""
     from lerobot_policy_claw.modeling_claw import build_model
 
     torch.manual_seed(seed)
-    model = build_model(config)
-    wm = model.world_model
-    opt = torch.optim.AdamW(wm.parameters(), lr=lr, betas=(0.9, 0.99), weight_decay=0.0)
-    gen = torch.Generator().manual_seed(seed)
-    for step in range(steps):
-        for g in opt.param_groups:
-            g["lr"] = lr * min(1.0, (step + 1) / 50)
-        idx = torch.randint(len(z_tr), (batch,), generator=gen)
-        y, z = y_tr[idx][:, None], z_tr[idx][:, None]
-        t = model.sde.sample_time(batch, generator=gen)
-        noise = torch.randn(y.shape, generator=gen)
-        x_t = model.sde.add_noise(y, t, noise)
-        loss = model._eps_loss(wm(x_t, t, z, None), model.output_target(y, noise, t), model.time_weight(t))
-        opt.zero_grad(set_to_none=True)
-        loss.backward()
-        opt.step()
-    return model.eval()
-
-
-@torch.no_grad()
-def score(model, z_te: torch.Tensor, y_te: torch.Tensor, num_steps: int, seed: int) -> dict[str, float]:
-    """Held-out z-only loss and PF-ODE PSNR, true z against z shuffled across pairs (same t, noise)."""
-    gen = torch.Generator().manual_seed(seed)
-    n = len(z_te)
-    perm = torch.randperm(n, generator=gen)
-    perm = torch.where(perm == torch.arange(n), perm.roll(1), perm)
-    y = y_te[:, None]
-    t = model.sde.sample_time(n, generator=gen)
-    noise = torch.randn(y.shape, generator=gen)
-    x_t = model.sde.add_noise(y, t, noise)
-    target = model.output_target(y, noise, t)
-    first = torch.zeros_like(y_te)  # unused by a z-only prediction
-    sample_noise = torch.randn(y.shape, generator=torch.Generator().manual_seed(seed + 1))
-    losses, psnrs = {}, {}
-    for name, z in (("true", z_te), ("shuffled", z_te[perm])):
-        out = torch.cat([model.world_model(x_t[i:i + 256], t[i:i + 256], z[i:i + 256, None], None)
-                         for i in range(0, n, 256)])
-        losses[name] = float(model._eps_loss(out, target, model.time_weight(t)))
-        pred = torch.cat([model.predict(first[i:i + 256], z[i:i + 256, None], num_steps=num_steps, with_cond=False,
-                                        noise=sample_noise[i:i + 256]) for i in range(0, n, 256)])
-        psnrs[name] = float(psnr(pred, y).mean())
-    return {"leak_psnr": psnrs["true"] - psnrs["shuffled"], "psnr_true": psnrs["true"],
-            "psnr_shuffled": psnrs["shuffled"], "loss_true": losses["true"], "loss_shuffled": losses["shuffled"],
-            "loss_gain": 1.0 - losses["true"] / losses["shuffled"]}
+    return train_zonly_decoder(build_model(config), z_tr, y_tr, steps, batch, lr, seed=seed, betas=(0.9, 0.99))
 
 
 def main() -> None:
@@ -195,12 +143,12 @@ def main() -> None:
         del latents["claw"]
     results: dict[str, dict] = {}
     if args.own:
-        results["own_world_model"] = score(policy.model, z_te, y_te, args.num_steps, args.seed)
+        results["own_world_model"] = score_zonly_decoder(policy.model, z_te, y_te, args.num_steps, args.seed)
         print("own_world_model", json.dumps({k: round(v, 4) for k, v in results["own_world_model"].items()}))
     for name, (a, b) in latents.items():
         t0 = time.time()
         model = train_decoder(policy.config, a, y_tr, args.steps, args.batch, args.lr, args.seed)
-        results[name] = {**score(model, b, y_te, args.num_steps, args.seed), "train_s": round(time.time() - t0, 1)}
+        results[name] = {**score_zonly_decoder(model, b, y_te, args.num_steps, args.seed), "train_s": round(time.time() - t0, 1)}
         print(name, json.dumps({k: round(v, 4) for k, v in results[name].items()}), flush=True)
     finite = all(math.isfinite(r["leak_psnr"]) for r in results.values())
     results["args"] = {k: (str(v) if isinstance(v, Path) else v) for k, v in vars(args).items()}

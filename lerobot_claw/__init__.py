@@ -24,6 +24,7 @@ from .uvit import UViT, structured_causal_mask
 from .vae_lam import VariationalLAM
 from .vpsde import VPSDE
 from .vq import QuantizedLAM, VectorQuantizer
+from .zonly_decoder import other_pair_index, score_zonly_decoder, train_zonly_decoder
 
 __all__ = [
     "CLAW",
@@ -49,6 +50,7 @@ __all__ = [
     "nearest_neighbour_action_error",
     "nearest_neighbour_actions",
     "network_calls",
+    "other_pair_index",
     "pca_apply",
     "pca_fit",
     "pixel_difference_features",
@@ -59,6 +61,8 @@ __all__ = [
     "run_mpc",
     "sample",
     "sample_from_generator",
+    "score_zonly_decoder",
     "set_attention_kernel",
     "structured_causal_mask",
+    "train_zonly_decoder",
 ]

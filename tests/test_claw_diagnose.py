@@ -50,6 +50,8 @@ def test_claw_diagnose_writes_every_meter(tmp_path_factory, tmp_path, block_worl
     # No action column: no probe keys, and a note that says why.
     assert not set(PROBE_KEYS) & set(result)
     assert "has no 'action' column" in result["action_probe_note"] and "--record_actions=true" in proc.stdout
+    # The fresh z-only decoder is opt-in: neither its figures nor a note by default.
+    assert "zonly_decoder" not in result and "zonly_decoder_note" not in result
 
     # The library call behind the CLI gives the same figures (fixed seed: deterministic meters).
     cfg = DiagnoseConfig(
@@ -63,6 +65,44 @@ def test_claw_diagnose_writes_every_meter(tmp_path_factory, tmp_path, block_worl
     again = diagnose(cfg)
     for key in (*SAMPLING_METERS, *LATENT_METERS):
         assert again[key] == pytest.approx(result[key], abs=1e-4), key
+
+
+def test_claw_diagnose_fresh_zonly_decoder_on_action_free_play(tmp_path_factory, tmp_path, block_world_dataset):
+    """`--zonly_decoder_steps` trains fresh decoders on 3 of the 4 episodes and scores the 4th; frames only."""
+    repo_id, root = block_world_dataset
+    model_dir = trained_run(tmp_path_factory, block_world_dataset) / "checkpoints" / "000004" / "pretrained_model"
+    out = tmp_path / "zonly.json"
+    proc = claw_cli(
+        ["claw-diagnose", f"--policy.path={model_dir}", f"--dataset.repo_id={repo_id}", f"--dataset.root={root}",
+         "--dataset.video_backend=pyav", "--num_samples=2", "--num_steps=2", "--max_probe_pairs=40",
+         "--zonly_decoder_steps=3", "--zonly_decoder_seeds=2", "--zonly_decoder_batch_size=4", "--seed=5",
+         f"--output={out}"],
+        timeout=600,
+    )  # fmt: skip
+    zd = json.loads(out.read_text())["zonly_decoder"]
+    assert [r["seed"] for r in zd["per_seed"]] == [5, 6] and (zd["steps"], zd["batch_size"], zd["num_steps"]) == (3, 4, 2)
+    for r in zd["per_seed"]:
+        assert all(math.isfinite(r[k]) for k in ("leak_psnr", "psnr_true", "psnr_shuffled", "loss_gain")), r
+        assert r["leak_psnr"] == pytest.approx(r["psnr_true"] - r["psnr_shuffled"])
+    assert zd["leak_psnr"] == pytest.approx(np.mean([r["leak_psnr"] for r in zd["per_seed"]]))
+    assert zd["loss_gain_std"] == pytest.approx(np.std([r["loss_gain"] for r in zd["per_seed"]], ddof=1))
+    assert math.isfinite(zd["own_leak_psnr"]) and math.isfinite(zd["own_loss_gain"])
+    assert zd["n_train_pairs"] + zd["n_test_pairs"] == 40 and (zd["n_train_episodes"], zd["n_test_episodes"]) == (3, 1)
+    assert zd["lr"] == json.loads((model_dir / "config.json").read_text())["optimizer_lr"]
+    assert "zonly_decoder leak" in proc.stdout and "own world model leak" in proc.stdout
+
+    # One episode leaves nothing to hold out: a note, not a crash.
+    cfg = DiagnoseConfig(
+        dataset=DatasetConfig(repo_id=repo_id, root=str(root), episodes=[0], video_backend="pyav"),
+        policy=PreTrainedConfig.from_pretrained(model_dir), num_samples=2, num_steps=2, zonly_decoder_steps=2,
+    )  # fmt: skip
+    cfg.policy.pretrained_path = Path(model_dir)
+    result = diagnose(cfg)
+    assert "zonly_decoder" not in result and "at least 2 episodes" in result["zonly_decoder_note"]
+
+    bad = claw_cli(["claw-diagnose", f"--policy.path={model_dir}", f"--dataset.repo_id={repo_id}",
+                    f"--dataset.root={root}", "--zonly_decoder_steps=-1"], check=False)  # fmt: skip
+    assert bad.returncode == 2 and "--zonly_decoder_steps=-1 must be >= 0" in bad.stderr
 
 
 def test_claw_diagnose_without_checkpoint_says_which_flag(block_world_dataset):

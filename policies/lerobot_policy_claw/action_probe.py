@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import logging
 import math
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -72,6 +73,12 @@ def pair_starts(episode_index: np.ndarray, frame_index: np.ndarray, stride: int,
     return starts
 
 
+def probe_columns(dataset: Any, wanted: list[str]) -> dict[str, np.ndarray]:
+    """The per-row columns `wanted` of a LeRobotDataset as numpy arrays, in row order (no frame decoding)."""
+    columns = dataset.hf_dataset.select_columns(wanted).with_format("numpy")[:]
+    return {k: np.asarray(v) for k, v in columns.items()}
+
+
 def pair_targets(actions: Tensor, starts: np.ndarray, stride: int) -> Tensor:
     """Mean action over each pair's window [i, i+stride) `(N, A)`; rows i .. i+stride-1 lie in i's episode."""
     return torch.stack([actions[torch.as_tensor(starts + k)] for k in range(stride)]).mean(dim=0)
@@ -110,15 +117,14 @@ class _FrameReader:
         return frames.float() / 255.0 if not frames.is_floating_point() else frames
 
 
-@torch.no_grad()
-def encode_probe_pairs(
+def probe_pair_chunks(
     policy: Any, preprocessor: Any, dataset: Any, starts: np.ndarray, columns: dict[str, np.ndarray], stride: int,
     video_backend: str | None,
-) -> tuple[Tensor, Tensor]:
-    """Latents `(N, latent_dim)` and raw frame differences `(N, 3·S·S)` at the model resolution."""
+) -> Iterator[Tensor]:
+    """The pairs (o_i, o_{i+stride}) at rows `starts`, in row order, as pre-processed chunks `(B, 2, 3, S, S)`
+    in [0, 1] at the model resolution, on the policy's device; each episode's frames are decoded once."""
     key = policy.image_key
     reader = _FrameReader(dataset, key, video_backend)
-    latents, diffs = [], []
     episodes = columns["episode_index"]
     for episode in dict.fromkeys(episodes[starts].tolist()):  # episodes in row order
         mine = starts[episodes[starts] == episode]
@@ -130,9 +136,19 @@ def encode_probe_pairs(
             pair = torch.stack(
                 [frames[[where[int(r)] for r in chunk]], frames[[where[int(r) + stride] for r in chunk]]], dim=1
             )  # (B, 2, 3, H, W) in [0, 1]
-            pair = preprocessor({key: pair})[key]  # resized to the model resolution, on the device
-            latents.append(policy.encode_latent_actions(pair)[:, 0].float().cpu())
-            diffs.append(pixel_difference_features(pair[:, 0].cpu(), pair[:, 1].cpu()))
+            yield preprocessor({key: pair})[key]  # resized to the model resolution, on the device
+
+
+@torch.no_grad()
+def encode_probe_pairs(
+    policy: Any, preprocessor: Any, dataset: Any, starts: np.ndarray, columns: dict[str, np.ndarray], stride: int,
+    video_backend: str | None,
+) -> tuple[Tensor, Tensor]:
+    """Latents `(N, latent_dim)` and raw frame differences `(N, 3·S·S)` at the model resolution."""
+    latents, diffs = [], []
+    for pair in probe_pair_chunks(policy, preprocessor, dataset, starts, columns, stride, video_backend):
+        latents.append(policy.encode_latent_actions(pair)[:, 0].float().cpu())
+        diffs.append(pixel_difference_features(pair[:, 0].cpu(), pair[:, 1].cpu()))
     return torch.cat(latents), torch.cat(diffs)
 
 
@@ -147,8 +163,7 @@ def action_probe(
                                      "(record play with claw-sim-record --mode=play --record_actions=true)"}
     stride = int(policy.config.frame_stride)
     wanted = ["episode_index", "frame_index", "timestamp", ACTION] + ([STATE] if STATE in features else [])
-    columns = dataset.hf_dataset.select_columns(wanted).with_format("numpy")[:]
-    columns = {k: np.asarray(v) for k, v in columns.items()}
+    columns = probe_columns(dataset, wanted)
     starts = pair_starts(columns["episode_index"], columns["frame_index"], stride, max_pairs)
     pair_episodes = columns["episode_index"][starts]
     if len(np.unique(pair_episodes)) < 2:

@@ -10,12 +10,18 @@ Examples:
     HF_HUB_OFFLINE=1 claw-diagnose --policy.path=org/claw_block_world --policy.device=cpu \\
         --dataset.repo_id=local/block_world --dataset.root=data/block_world --num_samples=8 --num_steps=10
 
+    # Adv vs No-Adv leakage that does not ask the adversary's own decoder: 3 fresh z-only decoders
+    claw-diagnose --policy.path=outputs/train/claw/checkpoints/last/pretrained_model \\
+        --dataset.repo_id=local/play --dataset.root=data/play --zonly_decoder_steps=2000 --output=leak.json
+
 The JSON holds every key of `diagnostics.SAMPLING_METERS` and `diagnostics.LATENT_METERS` plus the
 run description (`checkpoint`, `dataset`, `image_key`, `num_samples`, `num_steps`, `train_step`,
 `adversarial_delta`, `sampler`: `--policy.sampler=dpmpp_2m` picks the ODE solver). On a dataset
 with an `action` column it also holds the action probe (`action_probe`, `pixel_anchor`, and
 `leakage_probe` when there is an `observation.state`; see `action_probe.py`), otherwise
-`action_probe_note` says why not; docs/claw.md explains each figure.
+`action_probe_note` says why not. `--zonly_decoder_steps=N` adds the fresh z-only decoder leakage
+meter (`zonly_decoder`, see `zonly_probe.py`; any dataset, minutes of CPU per decoder seed at the
+demo's size). docs/claw.md explains each figure.
 """
 
 # No `from __future__ import annotations`: parser.wrap() reads the real annotation of the config argument.
@@ -36,6 +42,7 @@ from tqdm import tqdm
 
 from lerobot_policy_claw.action_probe import action_probe, format_probe
 from lerobot_policy_claw.diagnostics import LATENT_METERS, SAMPLING_METERS, per_sample_psnrs, summarise
+from lerobot_policy_claw.zonly_probe import format_zonly, zonly_decoder_probe
 
 
 @dataclass
@@ -54,9 +61,19 @@ class DiagnoseConfig:
     batch_size: int = 8
     # Seed of the initial noise and random latents (same seed, same figures).
     seed: int = 0
-    # Action probe (datasets with an `action` column): at most this many (o_i, o_{i+stride}) pairs,
-    # evenly subsampled over the dataset.
+    # Action probe (datasets with an `action` column) and z-only decoder: at most this many
+    # (o_i, o_{i+stride}) pairs, evenly subsampled over the dataset.
     max_probe_pairs: int = 4000
+    # Fresh z-only decoder leakage meter (0 = off, the default): train this many steps of a *new*
+    # world model of the checkpoint's architecture on the z-only task (x_{i+s} from the frozen LAM's
+    # z, no o_i) on the first three quarters of the episodes, score true z against shuffled z on the
+    # last quarter. Unlike `leakage_psnr` it does not ask the adversary's own opponent, so it compares
+    # an adversarial run with a No-Adv one. Uses up to --max_probe_pairs pairs; no `action` needed.
+    zonly_decoder_steps: int = 0
+    # Fresh decoders (init and batch seeds --seed, --seed+1, ...): the JSON gives their mean and spread.
+    zonly_decoder_seeds: int = 3
+    # Pairs per decoder step.
+    zonly_decoder_batch_size: int = 48
 
     def __post_init__(self) -> None:
         policy_path = parser.get_path_arg("policy")
@@ -68,6 +85,11 @@ class DiagnoseConfig:
             raise ValueError("--num_samples and --batch_size must be >= 1")
         if self.max_probe_pairs < 4:
             raise ValueError(f"--max_probe_pairs={self.max_probe_pairs} must be >= 4 (train and test pairs of the action probe)")
+        if self.zonly_decoder_steps < 0 or self.zonly_decoder_seeds < 1 or self.zonly_decoder_batch_size < 1:
+            raise ValueError(
+                f"--zonly_decoder_steps={self.zonly_decoder_steps} must be >= 0 (0 = off), --zonly_decoder_seeds="
+                f"{self.zonly_decoder_seeds} and --zonly_decoder_batch_size={self.zonly_decoder_batch_size} >= 1"
+            )
         if self.num_steps is not None and self.num_steps < 1:
             raise ValueError("--num_steps must be >= 1 (or unset for the checkpoint's num_sampling_steps)")
 
@@ -164,6 +186,11 @@ def diagnose(cfg: DiagnoseConfig) -> dict[str, Any]:
             collected.setdefault(name, []).append(value.detach().cpu())
     meters = summarise({name: torch.cat(values) for name, values in collected.items()})
     probe = action_probe(policy, preprocessor, dataset, cfg.max_probe_pairs, cfg.dataset.video_backend)
+    if cfg.zonly_decoder_steps > 0:
+        probe |= zonly_decoder_probe(
+            policy, preprocessor, dataset, cfg.zonly_decoder_steps, cfg.zonly_decoder_seeds,
+            cfg.zonly_decoder_batch_size, cfg.max_probe_pairs, num_steps, cfg.seed, cfg.dataset.video_backend,
+        )  # fmt: skip
     return {
         **meters,
         **probe,
@@ -189,6 +216,7 @@ def format_report(result: dict[str, Any]) -> str:
     lines.append(f"  {'train_step':<24}{result['train_step']:>10d}")
     lines.append(f"  {'adversarial_delta':<24}{result['adversarial_delta']:>10.3f}")
     lines += format_probe(result)
+    lines += format_zonly(result)
     return "\n".join(lines)
 
 
@@ -205,10 +233,14 @@ def diagnose_cli(cfg: DiagnoseConfig) -> dict[str, Any]:
 
 def main() -> None:
     logging.basicConfig(level=logging.INFO, format="%(levelname)s %(message)s")
+    from draccus.utils import ParsingError
+
     try:
         diagnose_cli()
-    except ValueError as err:  # bad flags, checkpoint or dataset: the message says what to change
-        print(f"claw-diagnose: error: {err}", file=sys.stderr)  # noqa: T201
+    except (ValueError, ParsingError) as err:  # bad flags, checkpoint or dataset: the message says what to change
+        # draccus wraps a ValueError of DiagnoseConfig.__post_init__ (a bad flag value) in a ParsingError.
+        cause = err.__cause__ if isinstance(err, ParsingError) and isinstance(err.__cause__, ValueError) else err
+        print(f"claw-diagnose: error: {cause}", file=sys.stderr)  # noqa: T201
         sys.exit(2)
 
 
