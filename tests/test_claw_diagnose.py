@@ -67,18 +67,27 @@ def test_claw_diagnose_writes_every_meter(tmp_path_factory, tmp_path, block_worl
         assert again[key] == pytest.approx(result[key], abs=1e-4), key
 
 
-def test_claw_diagnose_fresh_zonly_decoder_on_action_free_play(tmp_path_factory, tmp_path, block_world_dataset):
-    """`--zonly_decoder_steps` trains fresh decoders on 3 of the 4 episodes and scores the 4th; frames only."""
-    repo_id, root = block_world_dataset
-    model_dir = trained_run(tmp_path_factory, block_world_dataset) / "checkpoints" / "000004" / "pretrained_model"
-    out = tmp_path / "zonly.json"
-    proc = claw_cli(
+def _small_probe_run(tmp_path_factory, dataset) -> Path:
+    return trained_run(tmp_path_factory, dataset) / "checkpoints" / "000004" / "pretrained_model"
+
+
+def _small_probe_cli(model_dir: Path, dataset, out: Path, *flags: str):
+    """claw-diagnose with 2 clips, 2 ODE steps and at most 40 probe pairs, writing `out`."""
+    repo_id, root = dataset
+    return claw_cli(
         ["claw-diagnose", f"--policy.path={model_dir}", f"--dataset.repo_id={repo_id}", f"--dataset.root={root}",
-         "--dataset.video_backend=pyav", "--num_samples=2", "--num_steps=2", "--max_probe_pairs=40",
-         "--zonly_decoder_steps=3", "--zonly_decoder_seeds=2", "--zonly_decoder_batch_size=4", "--seed=5",
+         "--dataset.video_backend=pyav", "--num_samples=2", "--num_steps=2", "--max_probe_pairs=40", *flags,
          f"--output={out}"],
         timeout=600,
     )  # fmt: skip
+
+
+def test_claw_diagnose_fresh_zonly_decoder_on_action_free_play(tmp_path_factory, tmp_path, block_world_dataset):
+    """`--zonly_decoder_steps` trains fresh decoders on 3 of the 4 episodes and scores the 4th; frames only."""
+    repo_id, root = block_world_dataset
+    model_dir, out = _small_probe_run(tmp_path_factory, block_world_dataset), tmp_path / "zonly.json"
+    proc = _small_probe_cli(model_dir, block_world_dataset, out, "--zonly_decoder_steps=3", "--zonly_decoder_seeds=2",
+                            "--zonly_decoder_batch_size=4", "--seed=5")  # fmt: skip
     zd = json.loads(out.read_text())["zonly_decoder"]
     assert [r["seed"] for r in zd["per_seed"]] == [5, 6] and (zd["steps"], zd["batch_size"], zd["num_steps"]) == (3, 4, 2)
     for r in zd["per_seed"]:
@@ -119,13 +128,8 @@ def _finite_per_dim(values: dict, names: list[str]) -> None:
 def test_claw_diagnose_action_probe_on_a_dataset_with_actions(tmp_path_factory, tmp_path, block_world_with_actions):
     """The block world with `action` (vx, vy) and `observation.state` (x, y): 4 episodes x 24 frames."""
     repo_id, root = block_world_with_actions
-    model_dir = trained_run(tmp_path_factory, block_world_with_actions) / "checkpoints" / "000004" / "pretrained_model"
-    out = tmp_path / "probe.json"
-    proc = claw_cli(
-        ["claw-diagnose", f"--policy.path={model_dir}", f"--dataset.repo_id={repo_id}", f"--dataset.root={root}",
-         "--dataset.video_backend=pyav", "--num_samples=2", "--num_steps=2", "--max_probe_pairs=40", f"--output={out}"],
-        timeout=600,
-    )  # fmt: skip
+    model_dir, out = _small_probe_run(tmp_path_factory, block_world_with_actions), tmp_path / "probe.json"
+    proc = _small_probe_cli(model_dir, block_world_with_actions, out)
     result = json.loads(out.read_text())
     probe, anchor, leak = result["action_probe"], result["pixel_anchor"], result["leakage_probe"]
     for values in (probe["r2"], probe["nn_error"], probe["nn_error_chance"], anchor["r2"]):
