@@ -114,6 +114,22 @@ def test_claw_diagnose_fresh_zonly_decoder_on_action_free_play(tmp_path_factory,
     assert bad.returncode == 2 and "--zonly_decoder_steps=-1 must be >= 0" in bad.stderr
 
 
+@pytest.mark.parametrize("objective", ["lapo", "adaworld"])
+def test_zonly_decoder_needs_a_diffusion_world_model(objective):
+    """LAPO and AdaWorld stage 1 predict in one shot: the meter says so instead of training a decoder."""
+    from lerobot.configs.types import FeatureType, PolicyFeature
+    from lerobot_policy_claw.configuration_claw import ClawConfig
+    from lerobot_policy_claw.modeling_claw import ClawPolicy
+    from lerobot_policy_claw.zonly_probe import zonly_decoder_probe
+    from tiny_policies import TINY_CLAW_KW
+
+    features = {"observation.images.front": PolicyFeature(FeatureType.VISUAL, (3, 16, 16))}
+    policy = ClawPolicy(ClawConfig(**TINY_CLAW_KW, objective=objective, image_size=16, device="cpu",
+                                   input_features=features))  # fmt: skip
+    result = zonly_decoder_probe(policy, None, None, steps=1, seeds=1, batch_size=2, max_pairs=8, num_steps=1)
+    assert set(result) == {"zonly_decoder_note"} and "no diffusion world model" in result["zonly_decoder_note"]
+
+
 def test_claw_diagnose_without_checkpoint_says_which_flag(block_world_dataset):
     repo_id, root = block_world_dataset
     proc = claw_cli(["claw-diagnose", f"--dataset.repo_id={repo_id}", f"--dataset.root={root}"], check=False)

@@ -25,7 +25,7 @@ import torch
 from torch import Tensor
 from tqdm import tqdm
 
-from lerobot_claw import CLAW, episode_split, score_zonly_decoder, train_zonly_decoder
+from lerobot_claw import CLAW, DeterministicFDM, episode_split, score_zonly_decoder, train_zonly_decoder
 from lerobot_policy_claw.action_probe import pair_starts, probe_columns, probe_pair_chunks
 
 
@@ -63,7 +63,8 @@ def zonly_decoder_probe(
     from lerobot_policy_claw.modeling_claw import build_model
 
     name = getattr(dataset, "repo_id", "the dataset")
-    if not isinstance(policy.model, CLAW):
+    # A DeterministicFDM (LAPO, AdaWorld stage 1) is a CLAW subclass without diffusion: no z-only pass to train.
+    if not isinstance(policy.model, CLAW) or isinstance(policy.model, DeterministicFDM):
         return {"zonly_decoder_note": f"no z-only decoder: objective {policy.config.objective!r} has no diffusion "
                                       "world model (it needs the claw objective, or adaworld stage 2)"}
     stride = int(policy.config.frame_stride)
