@@ -29,19 +29,35 @@ from torch.utils.flop_counter import FlopCounterMode
 from lerobot_claw import PRESETS, build_claw, keep_freed_memory
 
 
-def matmul_peak(dtype: torch.dtype, device: str, n: int, seconds: float) -> float:
-    """FLOP/s of an n x n x n matmul in `dtype`, best of repeated timings over ~`seconds`."""
-    a = torch.randn(n, n, device=device).to(dtype)
-    b = torch.randn(n, n, device=device).to(dtype)
-    a @ b
-    best, end = float("inf"), time.perf_counter() + seconds
+def matmul_peak(dtype: torch.dtype, device: str, n: int, seconds: float) -> tuple[float, int]:
+    """FLOP/s of a square matmul in `dtype`, best of repeated timings over ~`seconds`, and its size.
+
+    The size doubles from 256 up to `n` while one matmul of the next size would still fit in an
+    eighth of `seconds`: a CPU with no bf16 units (an AMD EPYC without AVX512-BF16 runs a 2048^3 bf16
+    matmul at well under 1 GFLOP/s, i.e. minutes per call) is measured at a size it can finish,
+    instead of spending the whole run on the probe. Where the chip is fast the full `n` is used.
+    """
+    size = 256
+    while True:
+        a = torch.randn(size, size, device=device).to(dtype)
+        b = torch.randn(size, size, device=device).to(dtype)
+        a @ b  # warm-up (kernel selection, first-touch pages)
+        sync(device)
+        t0 = time.perf_counter()
+        a @ b
+        sync(device)
+        one = time.perf_counter() - t0
+        if size >= n or one * 8 * 8 > seconds:
+            break
+        size *= 2
+    best, end = one, time.perf_counter() + seconds
     while time.perf_counter() < end:
         sync(device)
         t0 = time.perf_counter()
         a @ b
         sync(device)
         best = min(best, time.perf_counter() - t0)
-    return 2 * n**3 / best
+    return 2 * size**3 / best, size
 
 
 def sync(device: str) -> None:
@@ -143,11 +159,13 @@ def main() -> None:
     for device in devices:
         probe_n = 2048 if args.quick and device == "cpu" else (4096 if device == "cpu" else 8192)
         probe_s = 1.0 if args.quick else 3.0
-        peaks = {
+        probed = {
             d: matmul_peak(dt, device, probe_n, probe_s)
             for d, dt in (("bf16", torch.bfloat16), ("fp32", torch.float32))
         }
-        print(f"[{device}] matmul peak {probe_n}^3: bf16 {peaks['bf16'] / 1e9:.0f} GFLOP/s, fp32 {peaks['fp32'] / 1e9:.0f} GFLOP/s"
+        peaks = {d: rate for d, (rate, _) in probed.items()}
+        print(f"[{device}] matmul peak: bf16 {peaks['bf16'] / 1e9:.1f} GFLOP/s at {probed['bf16'][1]}^3, "
+              f"fp32 {peaks['fp32'] / 1e9:.0f} GFLOP/s at {probed['fp32'][1]}^3"
               f"  (threads={torch.get_num_threads()})", flush=True)  # fmt: skip
         for preset in args.presets:
             # Paper batch 4: the fastest per sample on 2 cores (2: 0.44, 3: 0.47, 4: 0.50, 8: 0.34 of the peak).
@@ -167,7 +185,7 @@ def main() -> None:
                 )
         # Probe again after the model runs: the machine may be shared, so report the larger peak.
         for d, dt in (("bf16", torch.bfloat16), ("fp32", torch.float32)):
-            again = matmul_peak(dt, device, probe_n, probe_s)
+            again, _ = matmul_peak(dt, device, probe_n, probe_s)
             if again > peaks[d]:
                 print(
                     f"[{device}] {d} peak re-measured higher: {again / 1e9:.0f} GFLOP/s; ratios below use it"

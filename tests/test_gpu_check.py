@@ -3,7 +3,9 @@ holds every meter of the CPU recipe as a finite number (issue 10, item 5).
 
 Cost: 85 CPU-s in all (78 user + 7 sys; nine child processes, up to four at once), so about a
 minute of wall time on the two idle cores. The wall time is not asserted: at load ~10 from other
-jobs, under `nice -n 19`, the same run took 789 s (record 170 s, train 206 s, diagnose 411 s)."""
+jobs, under `nice -n 19`, the same run took 789 s (record 170 s, train 206 s, diagnose 411 s). On a CPU
+without bf16 units the bench's fixed 2048^3 bf16 peak probe once took 7 of its 8 min (the AMD EPYC: 462
+s alone); the probe is now sized to its time budget, and the run takes 57 s there."""
 
 from __future__ import annotations
 
