@@ -172,6 +172,43 @@ def test_claw_diagnose_action_probe_on_a_dataset_with_actions(tmp_path_factory, 
     assert (again["n_train_pairs"], again["n_test_pairs"]) == (69, 23)
 
 
+def test_both_probe_meters_decode_the_pairs_once(tmp_path_factory, block_world_with_actions, monkeypatch):
+    """With the action probe and the z-only decoder on, each episode is decoded once, and both meters give
+    what they give when each reads the pairs itself."""
+    from lerobot_policy_claw import action_probe as probe_module
+
+    repo_id, root = block_world_with_actions
+    model_dir = _small_probe_run(tmp_path_factory, block_world_with_actions)
+    calls = []
+    decode = probe_module._FrameReader.episode
+    monkeypatch.setattr(probe_module._FrameReader, "episode", lambda self, *a: calls.append(a[0]) or decode(self, *a))
+
+    def run(**flags):
+        calls.clear()
+        cfg = DiagnoseConfig(
+            dataset=DatasetConfig(repo_id=repo_id, root=str(root), video_backend="pyav"),
+            policy=PreTrainedConfig.from_pretrained(model_dir), num_samples=2, num_steps=2, max_probe_pairs=40,
+            zonly_decoder_seeds=1, zonly_decoder_batch_size=4, **flags,
+        )  # fmt: skip
+        cfg.policy.pretrained_path = Path(model_dir)
+        return diagnose(cfg), list(calls)
+
+    both, decoded = run(zonly_decoder_steps=2)
+    assert sorted(decoded) == [0, 1, 2, 3], decoded  # one decode per episode, for the two meters
+    probe_only, decoded = run()
+    assert sorted(decoded) == [0, 1, 2, 3]
+    for key in PROBE_KEYS:
+        assert both[key] == probe_only[key], key
+    # The z-only decoder reading the pairs itself (the action probe off: a dataset without `action`).
+    monkeypatch.setattr(probe_module, "ACTION", "no_such_column")
+    monkeypatch.setattr("lerobot_policy_claw.scripts.claw_diagnose.ACTION", "no_such_column")
+    alone, decoded = run(zonly_decoder_steps=2)
+    assert sorted(decoded) == [0, 1, 2, 3] and "action_probe_note" in alone
+    figures = ("leak_psnr", "loss_gain", "own_leak_psnr", "own_loss_gain", "n_train_pairs", "n_test_pairs")
+    for key in figures:
+        assert both["zonly_decoder"][key] == pytest.approx(alone["zonly_decoder"][key], abs=1e-5), key
+
+
 def test_bare_saved_policy_gets_fresh_processors(tmp_path, block_world_with_actions):
     """A `save_pretrained` folder without processor files is measured with fresh claw processors."""
     from lerobot.configs.types import FeatureType, PolicyFeature

@@ -21,6 +21,7 @@ from __future__ import annotations
 import logging
 import math
 from collections.abc import Iterator
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -139,38 +140,92 @@ def probe_pair_chunks(
             yield preprocessor({key: pair})[key]  # resized to the model resolution, on the device
 
 
+def _encode_pairs(
+    policy: Any, preprocessor: Any, dataset: Any, starts: np.ndarray, columns: dict[str, np.ndarray], stride: int,
+    video_backend: str | None, diffs: bool, next_frames: bool,
+) -> tuple[Tensor, Tensor | None, Tensor | None]:
+    """Latents `(N, latent_dim)`, and if asked the raw frame differences `(N, 3·S·S)` and the next frames
+    `(N, 3, S, S)` in [-1, 1], at the model resolution, on the CPU; one decode of each episode."""
+    size = int(policy.config.image_size)
+    latents = [torch.zeros(0, int(policy.config.latent_dim))]
+    diff, nxt = [torch.zeros(0, 3 * size * size)], [torch.zeros(0, 3, size, size)]
+    for pair in probe_pair_chunks(policy, preprocessor, dataset, starts, columns, stride, video_backend):
+        latents.append(policy.encode_latent_actions(pair)[:, 0].float().cpu())
+        if diffs:
+            diff.append(pixel_difference_features(pair[:, 0].cpu(), pair[:, 1].cpu()))
+        if next_frames:
+            nxt.append(policy._to_model(pair[:, 1:]).float().cpu()[:, 0])
+    return torch.cat(latents), torch.cat(diff) if diffs else None, torch.cat(nxt) if next_frames else None
+
+
 @torch.no_grad()
 def encode_probe_pairs(
     policy: Any, preprocessor: Any, dataset: Any, starts: np.ndarray, columns: dict[str, np.ndarray], stride: int,
     video_backend: str | None,
 ) -> tuple[Tensor, Tensor]:
     """Latents `(N, latent_dim)` and raw frame differences `(N, 3·S·S)` at the model resolution."""
-    latents, diffs = [], []
-    for pair in probe_pair_chunks(policy, preprocessor, dataset, starts, columns, stride, video_backend):
-        latents.append(policy.encode_latent_actions(pair)[:, 0].float().cpu())
-        diffs.append(pixel_difference_features(pair[:, 0].cpu(), pair[:, 1].cpu()))
-    return torch.cat(latents), torch.cat(diffs)
+    latents, diffs, _ = _encode_pairs(policy, preprocessor, dataset, starts, columns, stride, video_backend, True, False)
+    return latents, diffs
+
+
+@dataclass
+class ProbePairs:
+    """A dataset's probe pairs, read and encoded once, for every meter that uses them (`read_probe_pairs`)."""
+
+    stride: int
+    starts: np.ndarray  # row of o_i of each pair
+    columns: dict[str, np.ndarray]  # episode_index, frame_index, timestamp (+ action, observation.state)
+    latents: Tensor  # (N, latent_dim); empty when the pairs lie in fewer than 2 episodes
+    diffs: Tensor | None  # (N, 3·S·S) raw o_{i+s} - o_i at the model resolution, for the pixel anchor
+    next_frames: Tensor | None  # (N, 3, S, S) o_{i+s} in [-1, 1], the z-only decoder's target
+
+    @property
+    def episodes(self) -> np.ndarray:
+        return self.columns["episode_index"][self.starts]
+
+
+@torch.no_grad()
+def read_probe_pairs(
+    policy: Any, preprocessor: Any, dataset: Any, max_pairs: int, video_backend: str | None = None, *,
+    diffs: bool = True, next_frames: bool = False,
+) -> ProbePairs:
+    """Every pair (o_i, o_{i+stride}) inside an episode (at most `max_pairs`, evenly subsampled), each
+    episode's frames decoded once: the frozen LAM's latents, and on request the frame differences and
+    the next frames. Pairs in fewer than 2 episodes are not decoded (every meter gives a note then)."""
+    stride = int(policy.config.frame_stride)
+    features = dataset.meta.features
+    wanted = ["episode_index", "frame_index", "timestamp"] + [k for k in (ACTION, STATE) if k in features]
+    columns = probe_columns(dataset, wanted)
+    starts = pair_starts(columns["episode_index"], columns["frame_index"], stride, max_pairs)
+    encode = len(np.unique(columns["episode_index"][starts])) >= 2
+    latents, diff, nxt = _encode_pairs(policy, preprocessor, dataset, starts if encode else starts[:0], columns,
+                                       stride, video_backend, diffs, next_frames)  # fmt: skip
+    return ProbePairs(stride=stride, starts=starts, columns=columns, latents=latents, diffs=diff, next_frames=nxt)
 
 
 def action_probe(
-    policy: Any, preprocessor: Any, dataset: Any, max_pairs: int, video_backend: str | None = None
+    policy: Any, preprocessor: Any, dataset: Any, max_pairs: int, video_backend: str | None = None,
+    pairs: ProbePairs | None = None,
 ) -> dict[str, Any]:
-    """`action_probe`, `pixel_anchor` and (with a state) `leakage_probe`, or `{"action_probe_note": why}`."""
+    """`action_probe`, `pixel_anchor` and (with a state) `leakage_probe`, or `{"action_probe_note": why}`.
+
+    `pairs`: the dataset's pairs already read with `read_probe_pairs(..., diffs=True)` (claw-diagnose
+    shares them with the z-only decoder); by default they are read here."""
     features = dataset.meta.features
     name = getattr(dataset, "repo_id", "the dataset")
     if ACTION not in features:
         return {"action_probe_note": f"no action probe: dataset {name} has no '{ACTION}' column "
                                      "(record play with claw-sim-record --mode=play --record_actions=true)"}
-    stride = int(policy.config.frame_stride)
-    wanted = ["episode_index", "frame_index", "timestamp", ACTION] + ([STATE] if STATE in features else [])
-    columns = probe_columns(dataset, wanted)
-    starts = pair_starts(columns["episode_index"], columns["frame_index"], stride, max_pairs)
-    pair_episodes = columns["episode_index"][starts]
+    if pairs is None:
+        pairs = read_probe_pairs(policy, preprocessor, dataset, max_pairs, video_backend, diffs=True)
+    if pairs.diffs is None:
+        raise ValueError("action_probe needs the pairs' frame differences: read_probe_pairs(..., diffs=True)")
+    stride, starts, columns, pair_episodes = pairs.stride, pairs.starts, pairs.columns, pairs.episodes
     if len(np.unique(pair_episodes)) < 2:
         return {"action_probe_note": f"no action probe: it needs pairs {stride} frames apart in at least 2 episodes "
                                      f"of {name} (found {len(np.unique(pair_episodes))}); select more episodes"}
     logging.info("claw-diagnose: action probe on %d pairs (stride %d)", len(starts), stride)
-    z, diff = encode_probe_pairs(policy, preprocessor, dataset, starts, columns, stride, video_backend)
+    z, diff = pairs.latents, pairs.diffs
     actions = torch.as_tensor(columns[ACTION], dtype=torch.float64).reshape(len(columns[ACTION]), -1)
     target = pair_targets(actions, starts, stride)
     train = episode_split(torch.as_tensor(pair_episodes))

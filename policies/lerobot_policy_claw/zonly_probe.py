@@ -2,7 +2,8 @@
 
 Every pair (o_i, o_{i+s}) inside an episode (s = the checkpoint's `frame_stride`; at most
 `max_pairs`, evenly subsampled) is read with the checkpoint's own pre-processor and encoded by its
-frozen LAM. The first three quarters of the episodes train a *new* world model of the checkpoint's
+frozen LAM (`action_probe.read_probe_pairs`: claw-diagnose reads them once for this meter and the
+action probe). The first three quarters of the episodes train a *new* world model of the checkpoint's
 architecture (`build_model(config)`, a fresh init per decoder seed) on the z-only task only, with
 the checkpoint's learning rate and betas; the last quarter scores it, true z against shuffled z
 (`lerobot_claw.zonly_decoder`). The checkpoint's own world model is scored on the same held-out
@@ -22,24 +23,10 @@ from typing import Any
 
 import numpy as np
 import torch
-from torch import Tensor
 from tqdm import tqdm
 
 from lerobot_claw import CLAW, DeterministicFDM, episode_split, score_zonly_decoder, train_zonly_decoder
-from lerobot_policy_claw.action_probe import pair_starts, probe_columns, probe_pair_chunks
-
-
-@torch.no_grad()
-def latents_and_next_frames(
-    policy: Any, preprocessor: Any, dataset: Any, starts: np.ndarray, columns: dict[str, np.ndarray], stride: int,
-    video_backend: str | None,
-) -> tuple[Tensor, Tensor]:
-    """Frozen-LAM latents `(N, latent_dim)` and the frames o_{i+s} `(N, 3, S, S)` in [-1, 1], on the CPU."""
-    latents, frames = [], []
-    for pair in probe_pair_chunks(policy, preprocessor, dataset, starts, columns, stride, video_backend):
-        latents.append(policy.encode_latent_actions(pair)[:, 0].float().cpu())
-        frames.append(policy._to_model(pair[:, 1:]).float().cpu()[:, 0])
-    return torch.cat(latents), torch.cat(frames)
+from lerobot_policy_claw.action_probe import ProbePairs, read_probe_pairs
 
 
 def _spread(values: list[float]) -> float:
@@ -57,9 +44,13 @@ def zonly_decoder_probe(
     num_steps: int,
     seed: int = 0,
     video_backend: str | None = None,
+    pairs: ProbePairs | None = None,
 ) -> dict[str, Any]:
     """`{"zonly_decoder": ...}` after training `seeds` fresh decoders for `steps` steps each, or
-    `{"zonly_decoder_note": why}` when the checkpoint or the dataset cannot give the meter."""
+    `{"zonly_decoder_note": why}` when the checkpoint or the dataset cannot give the meter.
+
+    `pairs`: the dataset's pairs already read with `read_probe_pairs(..., next_frames=True)`
+    (claw-diagnose shares them with the action probe); by default they are read here."""
     from lerobot_policy_claw.modeling_claw import build_model
 
     name = getattr(dataset, "repo_id", "the dataset")
@@ -67,16 +58,17 @@ def zonly_decoder_probe(
     if not isinstance(policy.model, CLAW) or isinstance(policy.model, DeterministicFDM):
         return {"zonly_decoder_note": f"no z-only decoder: objective {policy.config.objective!r} has no diffusion "
                                       "world model (it needs the claw objective, or adaworld stage 2)"}
-    stride = int(policy.config.frame_stride)
-    columns = probe_columns(dataset, ["episode_index", "frame_index", "timestamp"])
-    starts = pair_starts(columns["episode_index"], columns["frame_index"], stride, max_pairs)
-    pair_episodes = columns["episode_index"][starts]
+    if pairs is None:
+        pairs = read_probe_pairs(policy, preprocessor, dataset, max_pairs, video_backend, diffs=False, next_frames=True)
+    if pairs.next_frames is None:
+        raise ValueError("zonly_decoder_probe needs the pairs' next frames: read_probe_pairs(..., next_frames=True)")
+    stride, starts, pair_episodes = pairs.stride, pairs.starts, pairs.episodes
     if len(np.unique(pair_episodes)) < 2:
         return {"zonly_decoder_note": f"no z-only decoder: it needs pairs {stride} frames apart in at least 2 "
                                       f"episodes of {name} (found {len(np.unique(pair_episodes))}); select more episodes"}
     logging.info("claw-diagnose: z-only decoder on %d pairs (stride %d), %d seeds x %d steps",
                  len(starts), stride, seeds, steps)  # fmt: skip
-    z, frames = latents_and_next_frames(policy, preprocessor, dataset, starts, columns, stride, video_backend)
+    z, frames = pairs.latents, pairs.next_frames
     train = episode_split(torch.as_tensor(pair_episodes))
     test = ~train
     if int(test.sum()) < 2:

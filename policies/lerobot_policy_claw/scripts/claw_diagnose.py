@@ -40,7 +40,7 @@ from lerobot.configs.default import DatasetConfig
 from lerobot.configs.policies import PreTrainedConfig
 from tqdm import tqdm
 
-from lerobot_policy_claw.action_probe import action_probe, format_probe
+from lerobot_policy_claw.action_probe import ACTION, action_probe, format_probe, read_probe_pairs
 from lerobot_policy_claw.diagnostics import LATENT_METERS, SAMPLING_METERS, per_sample_psnrs, summarise
 from lerobot_policy_claw.zonly_probe import format_zonly, zonly_decoder_probe
 
@@ -185,11 +185,15 @@ def diagnose(cfg: DiagnoseConfig) -> dict[str, Any]:
         for name, value in per_sample_psnrs(policy.model, clip, num_steps, seed=cfg.seed + b).items():
             collected.setdefault(name, []).append(value.detach().cpu())
     meters = summarise({name: torch.cat(values) for name, values in collected.items()})
-    probe = action_probe(policy, preprocessor, dataset, cfg.max_probe_pairs, cfg.dataset.video_backend)
+    backend = cfg.dataset.video_backend
+    pairs = None  # both meters on: decode and encode the pairs once for the two
+    if cfg.zonly_decoder_steps > 0 and ACTION in dataset.meta.features:
+        pairs = read_probe_pairs(policy, preprocessor, dataset, cfg.max_probe_pairs, backend, diffs=True, next_frames=True)
+    probe = action_probe(policy, preprocessor, dataset, cfg.max_probe_pairs, backend, pairs=pairs)
     if cfg.zonly_decoder_steps > 0:
         probe |= zonly_decoder_probe(
             policy, preprocessor, dataset, cfg.zonly_decoder_steps, cfg.zonly_decoder_seeds,
-            cfg.zonly_decoder_batch_size, cfg.max_probe_pairs, num_steps, cfg.seed, cfg.dataset.video_backend,
+            cfg.zonly_decoder_batch_size, cfg.max_probe_pairs, num_steps, cfg.seed, backend, pairs=pairs,
         )  # fmt: skip
     return {
         **meters,
