@@ -5,6 +5,9 @@
 export MUJOCO_GL ?= egl
 export HF_HUB_OFFLINE ?= 1
 DEMO_ARGS ?=
+# Test files run in PYTEST_WORKERS pytest-xdist processes, one file to a worker (its module fixtures
+# built once); conftest gives each one OpenMP thread. 2 fits a 2-core machine; PYTEST_WORKERS=0 runs serially.
+PYTEST_WORKERS ?= 2
 
 .PHONY: setup demo test bench
 setup:
@@ -14,7 +17,7 @@ demo: setup
 	.venv/bin/claw-demo $(DEMO_ARGS)
 
 test: setup
-	.venv/bin/python -m pytest -q --durations=15
+	.venv/bin/python -m pytest -q --durations=15 -n $(PYTEST_WORKERS) --dist loadfile
 
 bench: setup
 	for f in bench/bench_*.py; do .venv/bin/python $$f || exit 1; done
