@@ -18,7 +18,7 @@ def build_lookup(policy, cfg, env) -> LookupTable:
     from lerobot.datasets.dataset_metadata import LeRobotDatasetMetadata
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
-    from lerobot_policy_claw.action_probe import ACTION, encode_probe_pairs, pair_starts
+    from lerobot_policy_claw.action_probe import ACTION, encode_pairs, pair_starts, probe_columns
     from lerobot_policy_claw.processor_claw import make_claw_pre_post_processors
 
     root = Path(cfg.root)
@@ -43,13 +43,12 @@ def build_lookup(policy, cfg, env) -> LookupTable:
                          + f"; use a lookup set recorded from {env.name} ({record_hint})")
     dataset = LeRobotDataset(cfg.repo_id, root=root, video_backend=cfg.video_backend)
     stride = int(policy.config.frame_stride)
-    columns = dataset.hf_dataset.select_columns(["episode_index", "frame_index", "timestamp", ACTION])
-    columns = {k: np.asarray(v) for k, v in columns.with_format("numpy")[:].items()}
+    columns = probe_columns(dataset, ["episode_index", "frame_index", "timestamp", ACTION])
     starts = pair_starts(columns["episode_index"], columns["frame_index"], stride, cfg.max_pairs)
     if len(starts) == 0:
         raise ValueError(f"--lookup_dataset.root={root} has no pair of frames {stride} apart inside an episode")
     preprocessor, _ = make_claw_pre_post_processors(policy.config)
-    latents, _ = encode_probe_pairs(policy, preprocessor, dataset, starts, columns, stride, cfg.video_backend)
+    latents, _, _ = encode_pairs(policy, preprocessor, dataset, starts, columns, stride, cfg.video_backend)
     actions = torch.as_tensor(columns[ACTION]).reshape(len(columns[ACTION]), -1)
     windows = torch.stack([actions[torch.as_tensor(starts + k)] for k in range(stride)], dim=1)  # (M, s, A)
     dtype = "int64" if env.discrete else "float32"

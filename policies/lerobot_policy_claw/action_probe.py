@@ -140,9 +140,10 @@ def probe_pair_chunks(
             yield preprocessor({key: pair})[key]  # resized to the model resolution, on the device
 
 
-def _encode_pairs(
+@torch.no_grad()
+def encode_pairs(
     policy: Any, preprocessor: Any, dataset: Any, starts: np.ndarray, columns: dict[str, np.ndarray], stride: int,
-    video_backend: str | None, diffs: bool, next_frames: bool,
+    video_backend: str | None, *, diffs: bool = False, next_frames: bool = False,
 ) -> tuple[Tensor, Tensor | None, Tensor | None]:
     """Latents `(N, latent_dim)`, and if asked the raw frame differences `(N, 3·S·S)` and the next frames
     `(N, 3, S, S)` in [-1, 1], at the model resolution, on the CPU; one decode of each episode."""
@@ -156,16 +157,6 @@ def _encode_pairs(
         if next_frames:
             nxt.append(policy._to_model(pair[:, 1:]).float().cpu()[:, 0])
     return torch.cat(latents), torch.cat(diff) if diffs else None, torch.cat(nxt) if next_frames else None
-
-
-@torch.no_grad()
-def encode_probe_pairs(
-    policy: Any, preprocessor: Any, dataset: Any, starts: np.ndarray, columns: dict[str, np.ndarray], stride: int,
-    video_backend: str | None,
-) -> tuple[Tensor, Tensor]:
-    """Latents `(N, latent_dim)` and raw frame differences `(N, 3·S·S)` at the model resolution."""
-    latents, diffs, _ = _encode_pairs(policy, preprocessor, dataset, starts, columns, stride, video_backend, True, False)
-    return latents, diffs
 
 
 @dataclass
@@ -184,7 +175,6 @@ class ProbePairs:
         return self.columns["episode_index"][self.starts]
 
 
-@torch.no_grad()
 def read_probe_pairs(
     policy: Any, preprocessor: Any, dataset: Any, max_pairs: int, video_backend: str | None = None, *,
     diffs: bool = True, next_frames: bool = False,
@@ -198,8 +188,8 @@ def read_probe_pairs(
     columns = probe_columns(dataset, wanted)
     starts = pair_starts(columns["episode_index"], columns["frame_index"], stride, max_pairs)
     encode = len(np.unique(columns["episode_index"][starts])) >= 2
-    latents, diff, nxt = _encode_pairs(policy, preprocessor, dataset, starts if encode else starts[:0], columns,
-                                       stride, video_backend, diffs, next_frames)  # fmt: skip
+    latents, diff, nxt = encode_pairs(policy, preprocessor, dataset, starts if encode else starts[:0], columns, stride,
+                                      video_backend, diffs=diffs, next_frames=next_frames)  # fmt: skip
     return ProbePairs(stride=stride, starts=starts, columns=columns, latents=latents, diffs=diff, next_frames=nxt)
 
 
