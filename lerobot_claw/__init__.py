@@ -9,6 +9,7 @@ from .planner import CEMResult, mpc_cem, nearest_neighbour_actions, run_mpc
 from .presets import PRESETS, build_claw
 from .probes import (
     chance_action_error,
+    episode_folds,
     episode_split,
     nearest_neighbour_action_error,
     pca_apply,
@@ -42,6 +43,7 @@ __all__ = [
     "build_claw",
     "chance_action_error",
     "effective_rank",
+    "episode_folds",
     "episode_split",
     "grad_reverse",
     "keep_freed_memory",

@@ -12,6 +12,8 @@ can feed them anything `(N, D)`.
   and the same error for always answering the lookup set's mean action.
 - `episode_split`: the first three quarters of the episodes train, the last quarter tests, so a
   probe never scores on frames of an episode it was fitted on.
+- `episode_folds`: k-fold cross-validation over whole episodes (each block of episodes held out in
+  turn), for the spread of a probe over which episodes it is scored on.
 """
 
 from __future__ import annotations
@@ -146,3 +148,21 @@ def episode_split(episode_index: Tensor, frac: float = 0.75) -> Tensor:
         raise ValueError(f"episode_split frac must be in (0, 1), got {frac}")
     n_train = min(max(int(math.floor(frac * unique.numel())), 1), unique.numel() - 1)
     return torch.isin(ids, unique[:n_train])
+
+
+def episode_folds(episode_index: Tensor, k: int = 4) -> list[Tensor]:
+    """Boolean *test* masks over rows of k-fold cross-validation over whole episodes.
+
+    The sorted unique episode ids are cut into min(k, E) contiguous blocks whose sizes differ by at
+    most one (larger blocks first); fold j tests on block j and trains on the rest, so every row is
+    tested exactly once and never beside its own episode. When k divides E the last fold's test set is
+    `~episode_split(episode_index, frac=1 - 1/k)`: with k = 4 the last fold is the standard split."""
+    ids = torch.as_tensor(episode_index).reshape(-1)
+    unique = torch.unique(ids)  # sorted
+    if unique.numel() < 2:
+        raise ValueError(
+            f"episode_folds needs at least 2 episodes to hold one out, got {unique.numel()}; record or select more episodes"
+        )
+    if k < 2:
+        raise ValueError(f"episode_folds needs k >= 2 folds, got {k}")
+    return [torch.isin(ids, block) for block in torch.tensor_split(unique, min(k, unique.numel()))]

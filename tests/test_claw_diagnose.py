@@ -159,6 +159,14 @@ def test_claw_diagnose_action_probe_on_a_dataset_with_actions(tmp_path_factory, 
     assert probe["n_train_pairs"] + probe["n_test_pairs"] == 40  # 92 pairs subsampled evenly
     assert (probe["n_train_episodes"], probe["n_test_episodes"]) == (3, 1)
     assert "action_probe_note" not in result
+    # 4-fold cross-validation over the 4 episodes: the last fold is the standard split, to the digit.
+    for block, headline in ((probe, "mean_r2_xyz"), (anchor, "mean_r2_xyz"), (leak, "mean_r2")):
+        cv = block["cv"]
+        assert cv["folds"] == 4 and len(cv["values"]) == 4, cv
+        assert cv["values"][-1] == pytest.approx(block[headline], abs=1e-6)
+        assert cv["mean"] == pytest.approx(np.mean(cv["values"])) and cv["std"] == pytest.approx(np.std(cv["values"], ddof=1))
+    assert leak["pixel_anchor_cv"]["values"][-1] == pytest.approx(leak["pixel_anchor_mean_r2"], abs=1e-6)
+    assert "4-fold over episodes" in proc.stdout
     for text in ("action_probe R²", "pixel_anchor R²", "leakage_probe R²", "NN lookup"):
         assert text in proc.stdout, text
 
@@ -170,6 +178,10 @@ def test_claw_diagnose_action_probe_on_a_dataset_with_actions(tmp_path_factory, 
     cfg.policy.pretrained_path = Path(model_dir)
     again = diagnose(cfg)["action_probe"]
     assert (again["n_train_pairs"], again["n_test_pairs"]) == (69, 23)
+    cfg.probe_folds = 0  # no cross-validation
+    assert "cv" not in diagnose(cfg)["action_probe"]
+    with pytest.raises(ValueError, match="--probe_folds=1: use 0"):
+        DiagnoseConfig(dataset=cfg.dataset, policy=cfg.policy, probe_folds=1)
 
 
 def test_both_probe_meters_decode_the_pairs_once(tmp_path_factory, block_world_with_actions, monkeypatch):

@@ -9,6 +9,7 @@ import torch
 
 from lerobot_claw import (
     chance_action_error,
+    episode_folds,
     episode_split,
     nearest_neighbour_action_error,
     pca_apply,
@@ -149,3 +150,35 @@ def test_episode_split_keeps_episodes_whole_and_trains_on_the_first_three_quarte
     assert episode_split(torch.tensor([4, 4, 6])).tolist() == [True, True, False]
     with pytest.raises(ValueError, match="at least 2 episodes"):
         episode_split(torch.tensor([0, 0, 0]))
+
+
+def test_episode_folds_test_every_row_once_in_whole_episodes():
+    episodes = torch.tensor([7, 7, 3, 3, 3, 9, 1, 1, 5, 5, 5, 5, 9, 2, 4, 8, 6, 0])  # 10 episodes, shuffled
+    folds = episode_folds(episodes, k=4)
+    assert len(folds) == 4 and all(f.dtype == torch.bool and f.shape == episodes.shape for f in folds)
+    assert torch.stack(folds).sum(dim=0).tolist() == [1] * len(episodes)  # every row tested exactly once
+    # Contiguous blocks of the sorted ids, the larger first: 3 / 3 / 2 / 2 episodes.
+    assert [sorted(set(episodes[f].tolist())) for f in folds] == [[0, 1, 2], [3, 4, 5], [6, 7], [8, 9]]
+    # k divides E: the last fold is the standard split's test set.
+    eight = torch.tensor([7, 7, 3, 3, 3, 9, 1, 1, 5, 5, 5, 5, 9, 2, 4, 8])
+    assert torch.equal(episode_folds(eight, k=4)[-1], ~episode_split(eight))
+    # More folds than episodes: one fold per episode.
+    assert [sorted(set(eight[f].tolist())) for f in episode_folds(eight, k=20)] == [[i] for i in (1, 2, 3, 4, 5, 7, 8, 9)]
+    with pytest.raises(ValueError, match="at least 2 episodes"):
+        episode_folds(torch.tensor([0, 0]))
+    with pytest.raises(ValueError, match="k >= 2"):
+        episode_folds(episodes, k=1)
+
+
+def test_cross_validated_ridge_r2_reads_a_linear_map_and_not_noise():
+    """The folds' known answers, as the action probe uses them: a linear map of the action gives R² ≈ 1
+    in every fold, noise ≈ 0 in every fold."""
+    g = _gen(3)
+    episodes = torch.arange(16).repeat_interleave(100)
+    actions = torch.randn(1600, 3, generator=g)
+    mapped = actions @ torch.randn(3, 32, generator=g) + 1e-3 * torch.randn(1600, 32, generator=g)
+    noise = torch.randn(1600, 32, generator=g)
+    for latents, low, high in ((mapped, 0.99, 1.0), (noise, -0.1, 0.1)):
+        for test in episode_folds(episodes, k=4):
+            r2 = ridge_probe(latents[~test], actions[~test], latents[test], actions[test])
+            assert ((r2 >= low) & (r2 <= high)).all(), r2

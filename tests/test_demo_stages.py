@@ -208,6 +208,17 @@ def test_report_shows_the_action_probe_beside_the_meters(tmp_path):
     table = [line for line in section.splitlines() if line.startswith("|")]
     assert {line.count("|") for line in table} == {7}, "a cell with a '|' in it would break the table"
     assert "leakage_probe" in section and "delta_psnr 0.25" in section and "latent_effective_rank 3.5" in section
+    assert "fold" not in section  # a JSON without `cv` (older, or --probe_folds=0): no brackets
+    # With claw-diagnose's cross-validation blocks they stand beside the headline figures.
+    data = json.loads(probe.read_text())
+    data["action_probe"]["cv"] = {"folds": 4, "values": [0.55, 0.58, 0.6, 0.6], "mean": 0.5825, "std": 0.0236}
+    data["leakage_probe"]["cv"] = {"folds": 4, "values": [0.1, 0.2, None, 0.1], "mean": 0.1333, "std": None}
+    probe.write_text(json.dumps(data))
+    section = render_markdown(build_report(**kwargs, probe_path=probe)).split("### Action probe")[1]
+    assert "| action_probe R² (ridge, latent z) | +0.500 | +0.600 | +0.700 | – | +0.600 (4-fold 0.58 ± 0.02) |" in section
+    assert "| pixel_anchor R² (PCA-32 of o_(i+s) − o_i) | +0.200 | +0.300 | +0.100 | +0.000 | +0.200 |" in section
+    assert "mean +0.100 (4-fold 0.13); pixel anchor on the same: +0.050." in section
+    assert "4-fold cross-validation over the episodes" in section
     # Without a probe JSON the report has no probe keys and no section.
     bare = build_report(**kwargs)
     assert "action_probe" not in bare and "### Action probe" not in render_markdown(bare)

@@ -281,6 +281,14 @@ def render_comparisons(report: dict[str, Any]) -> list[str]:
     return lines + [""]
 
 
+def _cv(cv: dict[str, Any] | None) -> str:
+    """` (k-fold m ± s)` of a probe's `cv` block, or '' (older JSONs, --probe_folds=0)."""
+    if not cv or cv.get("mean") is None:
+        return ""
+    spread = "" if cv.get("std") is None else f" ± {cv['std']:.2f}"
+    return f" ({cv['folds']}-fold {cv['mean']:.2f}{spread})"
+
+
 def render_probe(report: dict[str, Any]) -> list[str]:
     """The action probe table (latents vs the pixel anchor) with ΔPSNR, rank and leakage beside it."""
     if "action_probe" not in report:
@@ -291,8 +299,9 @@ def render_probe(report: dict[str, Any]) -> list[str]:
     head = [f"| held-out play with actions (`{report.get('probe_dataset')}`) | " + " | ".join(dims) + " | mean dx,dy,dz |",
             "| --- |" + " --- |" * (len(dims) + 1)]
     rows = [
-        ("action_probe R² (ridge, latent z)", ap["r2"], _num(ap["mean_r2_xyz"])),
-        (f"pixel_anchor R² (PCA-{pa['pca_components']} of o_(i+s) − o_i)", pa["r2"], _num(pa["mean_r2_xyz"])),
+        ("action_probe R² (ridge, latent z)", ap["r2"], _num(ap["mean_r2_xyz"]) + _cv(ap.get("cv"))),
+        (f"pixel_anchor R² (PCA-{pa['pca_components']} of o_(i+s) − o_i)", pa["r2"],
+         _num(pa["mean_r2_xyz"]) + _cv(pa.get("cv"))),
         ("NN lookup mean abs. error (z)", ap["nn_error"], ""),
         ("chance mean abs. error (train mean action)", ap["nn_error_chance"], ""),
     ]
@@ -304,8 +313,12 @@ def render_probe(report: dict[str, Any]) -> list[str]:
                   f"({ap['n_train_episodes']} / {ap['n_test_episodes']} episodes)."]
     if "leakage_probe" in report:
         lp = report["leakage_probe"]
-        lines.append(f"leakage_probe (R² of the next absolute state from z): mean {_num(lp['mean_r2'])}; "
-                     f"pixel anchor on the same: {_num(lp['pixel_anchor_mean_r2'])}.")
+        lines.append(f"leakage_probe (R² of the next absolute state from z): mean {_num(lp['mean_r2'])}"
+                     f"{_cv(lp.get('cv'))}; pixel anchor on the same: {_num(lp['pixel_anchor_mean_r2'])}"
+                     f"{_cv(lp.get('pixel_anchor_cv'))}.")
+    if "cv" in ap:
+        lines.append(f"In brackets: the same figure under {ap['cv']['folds']}-fold cross-validation over the episodes "
+                     "(each block held out in turn), mean ± std over the folds.")
     diag = report.get("diagnostics", {})
     beside = ", ".join(f"{k} {diag[k]:.4g}" for k in HEADLINE if k in diag)
     if beside:

@@ -14,6 +14,11 @@ Results (docs/claw.md, "Action probe"):
   episodes) of the raw frame difference o_{i+s} - o_i at the model resolution.
 - `leakage_probe` (if the dataset has `observation.state`): ridge R² of z against the *next
   absolute* state s_{i+s} (what a leaking latent encodes), and the pixel anchor on the same target.
+- `cv` in each of the three (with `folds` >= 2): the same headline figure under k-fold
+  cross-validation over whole episodes (`lerobot_claw.episode_folds`; the PCA refitted in each fold),
+  per fold and its mean and standard deviation. The standard split scores a quarter of the episodes,
+  so its figure moves with which episodes those are; the folds score every episode once and say by
+  how much (docs/claw.md, "Action probe").
 """
 
 from __future__ import annotations
@@ -31,6 +36,7 @@ from torch import Tensor
 
 from lerobot_claw import (
     chance_action_error,
+    episode_folds,
     episode_split,
     nearest_neighbour_action_error,
     pca_apply,
@@ -43,6 +49,7 @@ ACTION = "action"
 STATE = "observation.state"
 PROBE_KEYS = ("action_probe", "pixel_anchor", "leakage_probe")
 ENCODE_BATCH = 64  # pairs per encoder call
+PROBE_FOLDS = 4  # claw-diagnose --probe_folds default: each quarter of the episodes held out in turn
 
 
 def feature_names(feature: dict, prefix: str) -> list[str]:
@@ -193,16 +200,44 @@ def read_probe_pairs(
     return ProbePairs(stride=stride, starts=starts, columns=columns, latents=latents, diffs=diff, next_frames=nxt)
 
 
+def _probe_scores(z: Tensor, diff: Tensor, target: Tensor, next_state: Tensor | None, train: Tensor, k: int) -> dict:
+    """Ridge R² per dimension of z and of the pixel anchor (PCA-k of `diff` fitted on `train`), on the
+    action `target` and (if given) the next state, fitted on rows `train` and scored on the rest."""
+    test = ~train
+    mean, components = pca_fit(diff[train], k)
+    pixels = pca_apply(diff, mean, components)
+    out = {
+        "z": ridge_probe(z[train], target[train], z[test], target[test]),
+        "pixels": ridge_probe(pixels[train], target[train], pixels[test], target[test]),
+        "components": int(components.shape[0]),
+    }
+    if next_state is not None:
+        out["leak"] = ridge_probe(z[train], next_state[train], z[test], next_state[test])
+        out["leak_pixels"] = ridge_probe(pixels[train], next_state[train], pixels[test], next_state[test])
+    return out
+
+
+def _cv_summary(values: list[float | None], folds: int) -> dict[str, Any]:
+    """Per-fold headline values with their mean and sample standard deviation (over the finite ones)."""
+    finite = [v for v in values if v is not None]
+    mean = float(np.mean(finite)) if finite else None
+    std = float(np.std(finite, ddof=1)) if len(finite) > 1 else None
+    return {"folds": folds, "values": values, "mean": mean, "std": std}
+
+
 def action_probe(
     policy: Any, preprocessor: Any, dataset: Any, max_pairs: int, video_backend: str | None = None,
-    pairs: ProbePairs | None = None,
+    pairs: ProbePairs | None = None, folds: int = PROBE_FOLDS,
 ) -> dict[str, Any]:
     """`action_probe`, `pixel_anchor` and (with a state) `leakage_probe`, or `{"action_probe_note": why}`.
 
     `pairs`: the dataset's pairs already read with `read_probe_pairs(..., diffs=True)` (claw-diagnose
-    shares them with the z-only decoder); by default they are read here."""
+    shares them with the z-only decoder); by default they are read here. `folds` >= 2 adds each
+    block's `cv` (k-fold over episodes, at most one fold per episode); 0 leaves it out."""
     features = dataset.meta.features
     name = getattr(dataset, "repo_id", "the dataset")
+    if folds == 1 or folds < 0:
+        raise ValueError(f"folds={folds}: use 0 (no cross-validation) or >= 2 folds")
     if ACTION not in features:
         return {"action_probe_note": f"no action probe: dataset {name} has no '{ACTION}' column "
                                      "(record play with claw-sim-record --mode=play --record_actions=true)"}
@@ -218,22 +253,24 @@ def action_probe(
     z, diff = pairs.latents, pairs.diffs
     actions = torch.as_tensor(columns[ACTION], dtype=torch.float64).reshape(len(columns[ACTION]), -1)
     target = pair_targets(actions, starts, stride)
-    train = episode_split(torch.as_tensor(pair_episodes))
+    next_state = None
+    if STATE in columns:
+        states = torch.as_tensor(columns[STATE], dtype=torch.float64).reshape(len(columns[STATE]), -1)
+        next_state = states[torch.as_tensor(starts + stride)]
+    episodes = torch.as_tensor(pair_episodes)
+    train = episode_split(episodes)
     test = ~train
     names = feature_names(features[ACTION], ACTION)
+    k = int(policy.config.latent_dim)
 
-    r2 = ridge_probe(z[train], target[train], z[test], target[test])
+    scores = _probe_scores(z, diff, target, next_state, train, k)
     nn_error = nearest_neighbour_action_error(z[test], z[train], target[test], target[train])
     chance = chance_action_error(target[test], target[train])
-    k = int(policy.config.latent_dim)
-    mean, components = pca_fit(diff[train], k)
-    pixels = pca_apply(diff, mean, components)
-    r2_pixels = ridge_probe(pixels[train], target[train], pixels[test], target[test])
 
     out: dict[str, Any] = {
         "action_probe": {
-            "r2": _per_dim(r2, names),
-            "mean_r2_xyz": _mean(r2[:3]),
+            "r2": _per_dim(scores["z"], names),
+            "mean_r2_xyz": _mean(scores["z"][:3]),
             "nn_error": _per_dim(nn_error, names),
             "nn_error_chance": _per_dim(chance, names),
             "frame_stride": stride,
@@ -243,24 +280,28 @@ def action_probe(
             "n_test_episodes": len(np.unique(pair_episodes[test.numpy()])),
         },
         "pixel_anchor": {
-            "r2": _per_dim(r2_pixels, names),
-            "mean_r2_xyz": _mean(r2_pixels[:3]),
-            "pca_components": int(components.shape[0]),
+            "r2": _per_dim(scores["pixels"], names),
+            "mean_r2_xyz": _mean(scores["pixels"][:3]),
+            "pca_components": scores["components"],
             "image_size": int(policy.config.image_size),
         },
     }
-    if STATE in columns:
-        states = torch.as_tensor(columns[STATE], dtype=torch.float64).reshape(len(columns[STATE]), -1)
-        next_state = states[torch.as_tensor(starts + stride)]
+    if next_state is not None:
         state_names = feature_names(features[STATE], "state")
-        leak = ridge_probe(z[train], next_state[train], z[test], next_state[test])
-        leak_pixels = ridge_probe(pixels[train], next_state[train], pixels[test], next_state[test])
         out["leakage_probe"] = {
-            "r2": _per_dim(leak, state_names),
-            "mean_r2": _mean(leak),
-            "pixel_anchor_r2": _per_dim(leak_pixels, state_names),
-            "pixel_anchor_mean_r2": _mean(leak_pixels),
+            "r2": _per_dim(scores["leak"], state_names),
+            "mean_r2": _mean(scores["leak"]),
+            "pixel_anchor_r2": _per_dim(scores["leak_pixels"], state_names),
+            "pixel_anchor_mean_r2": _mean(scores["leak_pixels"]),
         }
+    if folds:
+        per_fold = [_probe_scores(z, diff, target, next_state, ~held_out, k) for held_out in episode_folds(episodes, folds)]
+        n = len(per_fold)
+        out["action_probe"]["cv"] = _cv_summary([_mean(f["z"][:3]) for f in per_fold], n)
+        out["pixel_anchor"]["cv"] = _cv_summary([_mean(f["pixels"][:3]) for f in per_fold], n)
+        if next_state is not None:
+            out["leakage_probe"]["cv"] = _cv_summary([_mean(f["leak"]) for f in per_fold], n)
+            out["leakage_probe"]["pixel_anchor_cv"] = _cv_summary([_mean(f["leak_pixels"]) for f in per_fold], n)
     return out
 
 
@@ -280,13 +321,22 @@ def format_probe(result: dict[str, Any]) -> list[str]:
     lines = [
         f"  action probe (stride {ap['frame_stride']}; {ap['n_train_pairs']} train / {ap['n_test_pairs']} test pairs, "
         f"{ap['n_train_episodes']} / {ap['n_test_episodes']} episodes)",
-        row("action_probe R²", ap["r2"], f"  mean_r2_xyz={fmt(ap['mean_r2_xyz'])}"),
-        row("pixel_anchor R²", pa["r2"], f"  mean_r2_xyz={fmt(pa['mean_r2_xyz'])}  (PCA {pa['pca_components']})"),
+        row("action_probe R²", ap["r2"], f"  mean_r2_xyz={fmt(ap['mean_r2_xyz'])}{format_cv(ap.get('cv'))}"),
+        row("pixel_anchor R²", pa["r2"],
+            f"  mean_r2_xyz={fmt(pa['mean_r2_xyz'])}{format_cv(pa.get('cv'))}  (PCA {pa['pca_components']})"),
         row("NN lookup |error|", ap["nn_error"]),
         row("chance |error|", ap["nn_error_chance"]),
     ]
     if "leakage_probe" in result:
         lp = result["leakage_probe"]
-        lines.append(f"  {'leakage_probe R²':<24}mean={fmt(lp['mean_r2'])} (z → next state)  "
-                     f"pixel anchor mean={fmt(lp['pixel_anchor_mean_r2'])}")
+        lines.append(f"  {'leakage_probe R²':<24}mean={fmt(lp['mean_r2'])}{format_cv(lp.get('cv'))} (z → next state)  "
+                     f"pixel anchor mean={fmt(lp['pixel_anchor_mean_r2'])}{format_cv(lp.get('pixel_anchor_cv'))}")
     return lines
+
+
+def format_cv(cv: dict[str, Any] | None) -> str:
+    """` (4-fold over episodes +0.480 ± 0.020)` for a `cv` block, or '' without one."""
+    if not cv or cv.get("mean") is None:
+        return ""
+    spread = "" if cv.get("std") is None else f" ± {cv['std']:.3f}"
+    return f" ({cv['folds']}-fold over episodes {cv['mean']:+.3f}{spread})"

@@ -18,8 +18,8 @@ The JSON holds every key of `diagnostics.SAMPLING_METERS` and `diagnostics.LATEN
 run description (`checkpoint`, `dataset`, `image_key`, `num_samples`, `num_steps`, `train_step`,
 `adversarial_delta`, `sampler`: `--policy.sampler=dpmpp_2m` picks the ODE solver). On a dataset
 with an `action` column it also holds the action probe (`action_probe`, `pixel_anchor`, and
-`leakage_probe` when there is an `observation.state`; see `action_probe.py`), otherwise
-`action_probe_note` says why not. `--zonly_decoder_steps=N` adds the fresh z-only decoder leakage
+`leakage_probe` when there is an `observation.state`; see `action_probe.py`; each with a `cv`
+block, `--probe_folds`-fold cross-validation over episodes), otherwise `action_probe_note` says why not. `--zonly_decoder_steps=N` adds the fresh z-only decoder leakage
 meter (`zonly_decoder`, see `zonly_probe.py`; any dataset, minutes of CPU per decoder seed at the
 demo's size). docs/claw.md explains each figure.
 """
@@ -40,7 +40,7 @@ from lerobot.configs.default import DatasetConfig
 from lerobot.configs.policies import PreTrainedConfig
 from tqdm import tqdm
 
-from lerobot_policy_claw.action_probe import ACTION, action_probe, format_probe, read_probe_pairs
+from lerobot_policy_claw.action_probe import ACTION, PROBE_FOLDS, action_probe, format_probe, read_probe_pairs
 from lerobot_policy_claw.diagnostics import LATENT_METERS, SAMPLING_METERS, per_sample_psnrs, summarise
 from lerobot_policy_claw.zonly_probe import format_zonly, zonly_decoder_probe
 
@@ -64,6 +64,10 @@ class DiagnoseConfig:
     # Action probe (datasets with an `action` column) and z-only decoder: at most this many
     # (o_i, o_{i+stride}) pairs, evenly subsampled over the dataset.
     max_probe_pairs: int = 4000
+    # The action / leakage probes also under k-fold cross-validation over whole episodes (each block
+    # of episodes held out in turn): each probe's `cv` gives the per-fold figures, their mean and
+    # spread beside the standard last-quarter split. 0 = off; at most one fold per episode.
+    probe_folds: int = PROBE_FOLDS
     # Fresh z-only decoder leakage meter (0 = off, the default): train this many steps of a *new*
     # world model of the checkpoint's architecture on the z-only task (x_{i+s} from the frozen LAM's
     # z, no o_i) on the first three quarters of the episodes, score true z against shuffled z on the
@@ -85,6 +89,8 @@ class DiagnoseConfig:
             raise ValueError("--num_samples and --batch_size must be >= 1")
         if self.max_probe_pairs < 4:
             raise ValueError(f"--max_probe_pairs={self.max_probe_pairs} must be >= 4 (train and test pairs of the action probe)")
+        if self.probe_folds < 0 or self.probe_folds == 1:
+            raise ValueError(f"--probe_folds={self.probe_folds}: use 0 (no cross-validation) or >= 2 folds")
         if self.zonly_decoder_steps < 0 or self.zonly_decoder_seeds < 1 or self.zonly_decoder_batch_size < 1:
             raise ValueError(
                 f"--zonly_decoder_steps={self.zonly_decoder_steps} must be >= 0 (0 = off), --zonly_decoder_seeds="
@@ -189,7 +195,7 @@ def diagnose(cfg: DiagnoseConfig) -> dict[str, Any]:
     pairs = None  # both meters on: decode and encode the pairs once for the two
     if cfg.zonly_decoder_steps > 0 and ACTION in dataset.meta.features:
         pairs = read_probe_pairs(policy, preprocessor, dataset, cfg.max_probe_pairs, backend, diffs=True, next_frames=True)
-    probe = action_probe(policy, preprocessor, dataset, cfg.max_probe_pairs, backend, pairs=pairs)
+    probe = action_probe(policy, preprocessor, dataset, cfg.max_probe_pairs, backend, pairs=pairs, folds=cfg.probe_folds)
     if cfg.zonly_decoder_steps > 0:
         probe |= zonly_decoder_probe(
             policy, preprocessor, dataset, cfg.zonly_decoder_steps, cfg.zonly_decoder_seeds,
