@@ -3,7 +3,8 @@
 Pure torch, no LeRobot: `claw-diagnose` feeds them latents and frame differences, research scripts
 can feed them anything `(N, D)`.
 
-- `ridge_probe`: held-out R² per output dimension of a linear read-out fitted on a train split.
+- `ridge_probe`: held-out R² per output dimension of a linear read-out fitted on a train split
+  (`ridge_predict`: the same fit's predictions).
 - `pca_fit` / `pca_apply`: principal components, for the pixel anchor (PCA of the raw frame
   difference to as many components as the latent has dimensions).
 - `pixel_difference_features`: o_{i+s} - o_i flattened, the anchor's raw input.
@@ -12,8 +13,9 @@ can feed them anything `(N, D)`.
   and the same error for always answering the lookup set's mean action.
 - `episode_split`: the first three quarters of the episodes train, the last quarter tests, so a
   probe never scores on frames of an episode it was fitted on.
-- `episode_folds`: k-fold cross-validation over whole episodes (each block of episodes held out in
-  turn), for the spread of a probe over which episodes it is scored on.
+- `episode_folds` / `out_of_fold_r2`: k-fold cross-validation over whole episodes (each block of
+  episodes held out in turn) and the R² of its held-out predictions, per fold and pooled: a probe
+  scored on every episode once, with its spread over which episodes it is scored on.
 """
 
 from __future__ import annotations
@@ -47,23 +49,40 @@ def r2_score(pred: Tensor, target: Tensor) -> Tensor:
 def ridge_probe(x_train: Tensor, y_train: Tensor, x_test: Tensor, y_test: Tensor, ridge: float = 1e-3) -> Tensor:
     """Held-out R² `(D_out,)` of a ridge regression from features to targets, per target dimension.
 
+    The fit is `ridge_predict`'s. R² is scored on the test set against the test set's own mean: 0 = no
+    better than that constant, 1 = perfect; NaN for a target dimension that is constant over the
+    test set. Returns float32.
+    """
+    y_test = _as_matrix(y_test, "y_test")
+    pred = ridge_predict(x_train, y_train, x_test, ridge=ridge, n_test=y_test.shape[0], d_out=y_test.shape[1])
+    return r2_score(pred, y_test).float()
+
+
+def ridge_predict(
+    x_train: Tensor, y_train: Tensor, x_test: Tensor, ridge: float = 1e-3, *, n_test: int | None = None,
+    d_out: int | None = None,
+) -> Tensor:
+    """Test predictions `(N_test, D_out)` (float64) of a ridge regression from features to targets.
+
     Features are standardised with the train set's mean and std; a feature whose train std is below
     1e-6 of the largest (constant up to rounding, e.g. a PCA coordinate beyond the train set's rank)
     carries no train information and is dropped, so it cannot blow up test predictions. A bias column
     is added (not penalised), and W = (XᵀX + ridge·N·I)⁻¹ XᵀY is solved in float64,
-    i.e. `ridge` weighs the squared weights against the *mean* squared error. R² is scored on the test
-    set against the test set's own mean: 0 = no better than that constant, 1 = perfect; NaN for a
-    target dimension that is constant over the test set. Returns float32.
+    i.e. `ridge` weighs the squared weights against the *mean* squared error. `n_test` / `d_out`: the
+    test targets' rows and width, checked against the features when given (ridge_probe passes them).
     """
     x_train, x_test = _as_matrix(x_train, "x_train"), _as_matrix(x_test, "x_test")
-    y_train, y_test = _as_matrix(y_train, "y_train"), _as_matrix(y_test, "y_test")
-    if x_train.shape[0] != y_train.shape[0] or x_test.shape[0] != y_test.shape[0]:
+    y_train = _as_matrix(y_train, "y_train")
+    n_test = x_test.shape[0] if n_test is None else n_test
+    d_out = y_train.shape[1] if d_out is None else d_out
+    if x_train.shape[0] != y_train.shape[0] or x_test.shape[0] != n_test:
         raise ValueError(
             f"features and targets disagree in rows: train {x_train.shape[0]} vs {y_train.shape[0]}, "
-            f"test {x_test.shape[0]} vs {y_test.shape[0]}"
+            f"test {x_test.shape[0]} vs {n_test}"
         )
-    if x_train.shape[1] != x_test.shape[1] or y_train.shape[1] != y_test.shape[1]:
-        raise ValueError(f"train and test widths differ: x {x_train.shape} / {x_test.shape}, y {y_train.shape} / {y_test.shape}")
+    if x_train.shape[1] != x_test.shape[1] or y_train.shape[1] != d_out:
+        raise ValueError(f"train and test widths differ: x {tuple(x_train.shape)} / {tuple(x_test.shape)}, "
+                         f"y {tuple(y_train.shape)} / ({n_test}, {d_out})")
     if x_train.shape[0] < 2 or x_test.shape[0] < 1:
         raise ValueError(f"ridge_probe needs >= 2 train rows and >= 1 test row, got {x_train.shape[0]} and {x_test.shape[0]}")
     mean = x_train.mean(dim=0)
@@ -79,7 +98,32 @@ def ridge_probe(x_train: Tensor, y_train: Tensor, x_test: Tensor, y_test: Tensor
     penalty = torch.full((a.shape[1],), ridge * n, dtype=a.dtype)
     penalty[-1] = 0.0  # the bias is free
     w = torch.linalg.solve(a.T @ a + torch.diag(penalty), a.T @ y_train)
-    return r2_score(design(x_test) @ w, y_test).float()
+    return design(x_test) @ w
+
+
+def out_of_fold_r2(predictions: list[Tensor], targets: list[Tensor]) -> tuple[Tensor, Tensor]:
+    """R² of cross-validated predictions: `(per_fold (k, D), pooled (D,))`, float32.
+
+    `predictions[j]` / `targets[j]`: fold j's held-out predictions and true targets `(N_j, D)`. Every
+    fold is scored against the target's variance over *all* folds' rows (per dimension), not its
+    own: a fold whose episodes barely move one dimension then does not blow its R² up, and the
+    folds' row-weighted mean is exactly the pooled out-of-fold R² (1 − Σ SS_res / SS_tot over every
+    row). NaN for a dimension constant over all rows.
+    """
+    if not predictions or len(predictions) != len(targets):
+        raise ValueError(f"out_of_fold_r2 needs one prediction per fold's targets, got {len(predictions)} / {len(targets)}")
+    preds = [_as_matrix(p, "prediction") for p in predictions]
+    trues = [_as_matrix(t, "target") for t in targets]
+    if any(p.shape != t.shape for p, t in zip(preds, trues, strict=True)):
+        raise ValueError(f"prediction and target shapes differ: {[(tuple(p.shape), tuple(t.shape)) for p, t in zip(preds, trues)]}")
+    y = torch.cat(trues)
+    var = (y - y.mean(dim=0)).pow(2).mean(dim=0)
+    constant = var <= 1e-12
+    var = var.clamp_min(1e-300)
+    per_fold = torch.stack([1.0 - (t - p).pow(2).mean(dim=0) / var for p, t in zip(preds, trues, strict=True)])
+    pooled = 1.0 - torch.cat([(t - p).pow(2) for p, t in zip(preds, trues, strict=True)]).mean(dim=0) / var
+    nan = torch.full_like(pooled, math.nan)
+    return torch.where(constant, nan, per_fold).float(), torch.where(constant, nan, pooled).float()
 
 
 def pca_fit(x: Tensor, k: int) -> tuple[Tensor, Tensor]:

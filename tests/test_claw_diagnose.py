@@ -159,13 +159,16 @@ def test_claw_diagnose_action_probe_on_a_dataset_with_actions(tmp_path_factory, 
     assert probe["n_train_pairs"] + probe["n_test_pairs"] == 40  # 92 pairs subsampled evenly
     assert (probe["n_train_episodes"], probe["n_test_episodes"]) == (3, 1)
     assert "action_probe_note" not in result
-    # 4-fold cross-validation over the 4 episodes: the last fold is the standard split, to the digit.
-    for block, headline in ((probe, "mean_r2_xyz"), (anchor, "mean_r2_xyz"), (leak, "mean_r2")):
-        cv = block["cv"]
-        assert cv["folds"] == 4 and len(cv["values"]) == 4, cv
-        assert cv["values"][-1] == pytest.approx(block[headline], abs=1e-6)
-        assert cv["mean"] == pytest.approx(np.mean(cv["values"])) and cv["std"] == pytest.approx(np.std(cv["values"], ddof=1))
-    assert leak["pixel_anchor_cv"]["values"][-1] == pytest.approx(leak["pixel_anchor_mean_r2"], abs=1e-6)
+    # 4-fold cross-validation over the 4 episodes: every pair tested once; the folds' pair-weighted
+    # mean is the pooled out-of-fold R², per dimension and so for the headline.
+    for cv, names in ((probe["cv"], ["vx", "vy"]), (anchor["cv"], ["vx", "vy"]), (leak["cv"], ["x", "y"]),
+                      (leak["pixel_anchor_cv"], ["x", "y"])):  # fmt: skip
+        assert cv["folds"] == 4 and len(cv["values"]) == 4 and sum(cv["test_pairs"]) == 40, cv
+        _finite_per_dim(cv["r2"], names)
+        weights = np.array(cv["test_pairs"]) / 40
+        assert cv["pooled"] == pytest.approx(float(np.dot(weights, cv["values"])), abs=1e-5)
+        assert cv["pooled"] == pytest.approx(np.mean(list(cv["r2"].values())), abs=1e-6)
+        assert cv["std"] == pytest.approx(np.std(cv["values"], ddof=1))
     assert "4-fold over episodes" in proc.stdout
     for text in ("action_probe R²", "pixel_anchor R²", "leakage_probe R²", "NN lookup"):
         assert text in proc.stdout, text

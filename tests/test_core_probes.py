@@ -12,10 +12,12 @@ from lerobot_claw import (
     episode_folds,
     episode_split,
     nearest_neighbour_action_error,
+    out_of_fold_r2,
     pca_apply,
     pca_fit,
     pixel_difference_features,
     r2_score,
+    ridge_predict,
     ridge_probe,
 )
 
@@ -172,13 +174,37 @@ def test_episode_folds_test_every_row_once_in_whole_episodes():
 
 def test_cross_validated_ridge_r2_reads_a_linear_map_and_not_noise():
     """The folds' known answers, as the action probe uses them: a linear map of the action gives R² ≈ 1
-    in every fold, noise ≈ 0 in every fold."""
+    in every fold and pooled, noise ≈ 0."""
     g = _gen(3)
     episodes = torch.arange(16).repeat_interleave(100)
     actions = torch.randn(1600, 3, generator=g)
-    mapped = actions @ torch.randn(3, 32, generator=g) + 1e-3 * torch.randn(1600, 32, generator=g)
+    mapped = actions @ torch.randn(3, 32, generator=g) + 2.0 + 1e-3 * torch.randn(1600, 32, generator=g)
     noise = torch.randn(1600, 32, generator=g)
+    folds = episode_folds(episodes, k=4)
     for latents, low, high in ((mapped, 0.99, 1.0), (noise, -0.1, 0.1)):
-        for test in episode_folds(episodes, k=4):
-            r2 = ridge_probe(latents[~test], actions[~test], latents[test], actions[test])
-            assert ((r2 >= low) & (r2 <= high)).all(), r2
+        preds = [ridge_predict(latents[~t], actions[~t], latents[t]) for t in folds]
+        per_fold, pooled = out_of_fold_r2(preds, [actions[t] for t in folds])
+        assert per_fold.shape == (4, 3) and pooled.shape == (3,)
+        assert ((per_fold >= low) & (per_fold <= high)).all() and ((pooled >= low) & (pooled <= high)).all(), per_fold
+        # ridge_probe is the same fit scored on one fold against that fold's own mean.
+        r2 = ridge_probe(latents[~folds[0]], actions[~folds[0]], latents[folds[0]], actions[folds[0]])
+        assert torch.allclose(r2, r2_score(preds[0], actions[folds[0]]).float())
+
+
+def test_out_of_fold_r2_scores_every_fold_against_the_whole_variance():
+    g = _gen(4)
+    y = [torch.randn(50, 2, generator=g), torch.randn(30, 2, generator=g)]
+    y[1][:, 1] = 0.5  # fold 1 barely moves dim 1: its own-variance R² would be -inf
+    pred = [t + 0.1 * torch.randn(t.shape, generator=g) for t in y]
+    per_fold, pooled = out_of_fold_r2(pred, y)
+    assert torch.isfinite(per_fold).all() and (per_fold > 0.9).all(), per_fold
+    # The folds' row-weighted mean is the pooled R².
+    assert torch.allclose((per_fold * torch.tensor([[50.0], [30.0]]) / 80).sum(dim=0), pooled, atol=1e-6)
+    # Predicting the pooled mean everywhere scores 0; a constant dimension over all rows is NaN.
+    everything = torch.cat(y)
+    mean_pred = [everything.mean(dim=0).expand_as(t) for t in y]
+    assert torch.allclose(out_of_fold_r2(mean_pred, y)[1], torch.zeros(2), atol=1e-6)
+    flat = [torch.ones(5, 1), torch.ones(4, 1)]
+    assert torch.isnan(out_of_fold_r2(flat, flat)[1]).all()
+    with pytest.raises(ValueError, match="shapes differ"):
+        out_of_fold_r2([torch.zeros(3, 2)], [torch.zeros(3, 1)])

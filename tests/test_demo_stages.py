@@ -211,8 +211,8 @@ def test_report_shows_the_action_probe_beside_the_meters(tmp_path):
     assert "fold" not in section  # a JSON without `cv` (older, or --probe_folds=0): no brackets
     # With claw-diagnose's cross-validation blocks they stand beside the headline figures.
     data = json.loads(probe.read_text())
-    data["action_probe"]["cv"] = {"folds": 4, "values": [0.55, 0.58, 0.6, 0.6], "mean": 0.5825, "std": 0.0236}
-    data["leakage_probe"]["cv"] = {"folds": 4, "values": [0.1, 0.2, None, 0.1], "mean": 0.1333, "std": None}
+    data["action_probe"]["cv"] = {"folds": 4, "values": [0.55, 0.58, 0.6, 0.6], "pooled": 0.5825, "std": 0.0236}
+    data["leakage_probe"]["cv"] = {"folds": 4, "values": [0.1, 0.2, None, 0.1], "pooled": 0.1333, "std": None}
     probe.write_text(json.dumps(data))
     section = render_markdown(build_report(**kwargs, probe_path=probe)).split("### Action probe")[1]
     assert "| action_probe R² (ridge, latent z) | +0.500 | +0.600 | +0.700 | – | +0.600 (4-fold 0.58 ± 0.02) |" in section

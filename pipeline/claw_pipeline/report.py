@@ -282,11 +282,11 @@ def render_comparisons(report: dict[str, Any]) -> list[str]:
 
 
 def _cv(cv: dict[str, Any] | None) -> str:
-    """` (k-fold m ± s)` of a probe's `cv` block, or '' (older JSONs, --probe_folds=0)."""
-    if not cv or cv.get("mean") is None:
+    """` (k-fold pooled ± fold std)` of a probe's `cv` block, or '' (older JSONs, --probe_folds=0)."""
+    if not cv or cv.get("pooled") is None:
         return ""
     spread = "" if cv.get("std") is None else f" ± {cv['std']:.2f}"
-    return f" ({cv['folds']}-fold {cv['mean']:.2f}{spread})"
+    return f" ({cv['folds']}-fold {cv['pooled']:.2f}{spread})"
 
 
 def render_probe(report: dict[str, Any]) -> list[str]:
@@ -318,7 +318,7 @@ def render_probe(report: dict[str, Any]) -> list[str]:
                      f"{_cv(lp.get('pixel_anchor_cv'))}.")
     if "cv" in ap:
         lines.append(f"In brackets: the same figure under {ap['cv']['folds']}-fold cross-validation over the episodes "
-                     "(each block held out in turn), mean ± std over the folds.")
+                     "(each block held out in turn): the pooled out-of-fold R² ± the folds' standard deviation.")
     diag = report.get("diagnostics", {})
     beside = ", ".join(f"{k} {diag[k]:.4g}" for k in HEADLINE if k in diag)
     if beside:

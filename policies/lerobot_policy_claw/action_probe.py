@@ -14,11 +14,12 @@ Results (docs/claw.md, "Action probe"):
   episodes) of the raw frame difference o_{i+s} - o_i at the model resolution.
 - `leakage_probe` (if the dataset has `observation.state`): ridge R² of z against the *next
   absolute* state s_{i+s} (what a leaking latent encodes), and the pixel anchor on the same target.
-- `cv` in each of the three (with `folds` >= 2): the same headline figure under k-fold
-  cross-validation over whole episodes (`lerobot_claw.episode_folds`; the PCA refitted in each fold),
-  per fold and its mean and standard deviation. The standard split scores a quarter of the episodes,
-  so its figure moves with which episodes those are; the folds score every episode once and say by
-  how much (docs/claw.md, "Action probe").
+- `cv` in each of the three (with `folds` >= 2): the same probes under k-fold cross-validation over
+  whole episodes (`lerobot_claw.episode_folds`; the PCA refitted in each fold), scored with
+  `lerobot_claw.out_of_fold_r2`: the pooled out-of-fold R² per dimension and its headline, the
+  headline per fold and the folds' standard deviation. The standard split scores a quarter of the
+  episodes, so its figure moves with which episodes those are; the folds score every episode once
+  and say by how much (docs/claw.md, "Action probe").
 """
 
 from __future__ import annotations
@@ -39,9 +40,11 @@ from lerobot_claw import (
     episode_folds,
     episode_split,
     nearest_neighbour_action_error,
+    out_of_fold_r2,
     pca_apply,
     pca_fit,
     pixel_difference_features,
+    ridge_predict,
     ridge_probe,
 )
 
@@ -200,29 +203,36 @@ def read_probe_pairs(
     return ProbePairs(stride=stride, starts=starts, columns=columns, latents=latents, diffs=diff, next_frames=nxt)
 
 
-def _probe_scores(z: Tensor, diff: Tensor, target: Tensor, next_state: Tensor | None, train: Tensor, k: int) -> dict:
-    """Ridge R² per dimension of z and of the pixel anchor (PCA-k of `diff` fitted on `train`), on the
-    action `target` and (if given) the next state, fitted on rows `train` and scored on the rest."""
-    test = ~train
+def _pixel_features(diff: Tensor, train: Tensor, k: int) -> tuple[Tensor, int]:
+    """The pixel anchor's features: PCA-k of the frame differences, fitted on the rows `train`."""
     mean, components = pca_fit(diff[train], k)
-    pixels = pca_apply(diff, mean, components)
-    out = {
-        "z": ridge_probe(z[train], target[train], z[test], target[test]),
-        "pixels": ridge_probe(pixels[train], target[train], pixels[test], target[test]),
-        "components": int(components.shape[0]),
-    }
-    if next_state is not None:
-        out["leak"] = ridge_probe(z[train], next_state[train], z[test], next_state[test])
-        out["leak_pixels"] = ridge_probe(pixels[train], next_state[train], pixels[test], next_state[test])
+    return pca_apply(diff, mean, components), int(components.shape[0])
+
+
+def _cross_validated(
+    z: Tensor, pixels_of_fold: list[Tensor], targets: dict[str, Tensor], folds: list[Tensor], dims: dict[str, int | None],
+) -> dict[str, dict[str, Any]]:
+    """The `cv` block of each probe: ridge fits on every fold's train rows, scored with `out_of_fold_r2`.
+
+    `targets`: name -> `(N, D)`; keys `<name>` probe z and `<name>_pixels` the fold's pixel features;
+    `dims[name]`: how many leading dimensions the headline averages (None = all)."""
+    out = {}
+    for name, target in targets.items():
+        for suffix, features in (("", [z] * len(folds)), ("_pixels", pixels_of_fold)):
+            preds = [ridge_predict(f[~test], target[~test], f[test]) for f, test in zip(features, folds, strict=True)]
+            per_fold, pooled = out_of_fold_r2(preds, [target[test] for test in folds])
+            n = dims[name]
+            values = [_mean(row[:n]) for row in per_fold]
+            finite = [v for v in values if v is not None]
+            out[name + suffix] = {
+                "folds": len(folds),
+                "pooled": _mean(pooled[:n]),
+                "std": float(np.std(finite, ddof=1)) if len(finite) > 1 else None,
+                "values": values,
+                "test_pairs": [int(test.sum()) for test in folds],
+                "r2": pooled,
+            }
     return out
-
-
-def _cv_summary(values: list[float | None], folds: int) -> dict[str, Any]:
-    """Per-fold headline values with their mean and sample standard deviation (over the finite ones)."""
-    finite = [v for v in values if v is not None]
-    mean = float(np.mean(finite)) if finite else None
-    std = float(np.std(finite, ddof=1)) if len(finite) > 1 else None
-    return {"folds": folds, "values": values, "mean": mean, "std": std}
 
 
 def action_probe(
@@ -263,14 +273,16 @@ def action_probe(
     names = feature_names(features[ACTION], ACTION)
     k = int(policy.config.latent_dim)
 
-    scores = _probe_scores(z, diff, target, next_state, train, k)
+    pixels, n_components = _pixel_features(diff, train, k)
+    r2 = ridge_probe(z[train], target[train], z[test], target[test])
+    r2_pixels = ridge_probe(pixels[train], target[train], pixels[test], target[test])
     nn_error = nearest_neighbour_action_error(z[test], z[train], target[test], target[train])
     chance = chance_action_error(target[test], target[train])
 
     out: dict[str, Any] = {
         "action_probe": {
-            "r2": _per_dim(scores["z"], names),
-            "mean_r2_xyz": _mean(scores["z"][:3]),
+            "r2": _per_dim(r2, names),
+            "mean_r2_xyz": _mean(r2[:3]),
             "nn_error": _per_dim(nn_error, names),
             "nn_error_chance": _per_dim(chance, names),
             "frame_stride": stride,
@@ -280,28 +292,35 @@ def action_probe(
             "n_test_episodes": len(np.unique(pair_episodes[test.numpy()])),
         },
         "pixel_anchor": {
-            "r2": _per_dim(scores["pixels"], names),
-            "mean_r2_xyz": _mean(scores["pixels"][:3]),
-            "pca_components": scores["components"],
+            "r2": _per_dim(r2_pixels, names),
+            "mean_r2_xyz": _mean(r2_pixels[:3]),
+            "pca_components": n_components,
             "image_size": int(policy.config.image_size),
         },
     }
     if next_state is not None:
         state_names = feature_names(features[STATE], "state")
+        leak = ridge_probe(z[train], next_state[train], z[test], next_state[test])
+        leak_pixels = ridge_probe(pixels[train], next_state[train], pixels[test], next_state[test])
         out["leakage_probe"] = {
-            "r2": _per_dim(scores["leak"], state_names),
-            "mean_r2": _mean(scores["leak"]),
-            "pixel_anchor_r2": _per_dim(scores["leak_pixels"], state_names),
-            "pixel_anchor_mean_r2": _mean(scores["leak_pixels"]),
+            "r2": _per_dim(leak, state_names),
+            "mean_r2": _mean(leak),
+            "pixel_anchor_r2": _per_dim(leak_pixels, state_names),
+            "pixel_anchor_mean_r2": _mean(leak_pixels),
         }
     if folds:
-        per_fold = [_probe_scores(z, diff, target, next_state, ~held_out, k) for held_out in episode_folds(episodes, folds)]
-        n = len(per_fold)
-        out["action_probe"]["cv"] = _cv_summary([_mean(f["z"][:3]) for f in per_fold], n)
-        out["pixel_anchor"]["cv"] = _cv_summary([_mean(f["pixels"][:3]) for f in per_fold], n)
+        held_out = episode_folds(episodes, folds)
+        targets, dims = {"action": target}, {"action": 3}
         if next_state is not None:
-            out["leakage_probe"]["cv"] = _cv_summary([_mean(f["leak"]) for f in per_fold], n)
-            out["leakage_probe"]["pixel_anchor_cv"] = _cv_summary([_mean(f["leak_pixels"]) for f in per_fold], n)
+            targets["leak"], dims["leak"] = next_state, None
+        pixels_of_fold = [_pixel_features(diff, ~t, k)[0] for t in held_out]
+        cv = _cross_validated(z, pixels_of_fold, targets, held_out, dims)
+        for block, key, dim_names in (("action_probe", "action", names), ("pixel_anchor", "action_pixels", names)):
+            out[block]["cv"] = {**cv[key], "r2": _per_dim(cv[key]["r2"], dim_names)}
+        if next_state is not None:
+            out["leakage_probe"]["cv"] = {**cv["leak"], "r2": _per_dim(cv["leak"]["r2"], state_names)}
+            out["leakage_probe"]["pixel_anchor_cv"] = {**cv["leak_pixels"],
+                                                        "r2": _per_dim(cv["leak_pixels"]["r2"], state_names)}
     return out
 
 
@@ -335,8 +354,8 @@ def format_probe(result: dict[str, Any]) -> list[str]:
 
 
 def format_cv(cv: dict[str, Any] | None) -> str:
-    """` (4-fold over episodes +0.480 ± 0.020)` for a `cv` block, or '' without one."""
-    if not cv or cv.get("mean") is None:
+    """` (4-fold over episodes +0.480 ± 0.020)` for a `cv` block (pooled R² ± the folds' spread), or ''."""
+    if not cv or cv.get("pooled") is None:
         return ""
     spread = "" if cv.get("std") is None else f" ± {cv['std']:.3f}"
-    return f" ({cv['folds']}-fold over episodes {cv['mean']:+.3f}{spread})"
+    return f" ({cv['folds']}-fold over episodes {cv['pooled']:+.3f}{spread})"
