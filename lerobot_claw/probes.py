@@ -53,36 +53,29 @@ def ridge_probe(x_train: Tensor, y_train: Tensor, x_test: Tensor, y_test: Tensor
     better than that constant, 1 = perfect; NaN for a target dimension that is constant over the
     test set. Returns float32.
     """
-    y_test = _as_matrix(y_test, "y_test")
-    pred = ridge_predict(x_train, y_train, x_test, ridge=ridge, n_test=y_test.shape[0], d_out=y_test.shape[1])
-    return r2_score(pred, y_test).float()
+    x_test, y_train, y_test = _as_matrix(x_test, "x_test"), _as_matrix(y_train, "y_train"), _as_matrix(y_test, "y_test")
+    if x_test.shape[0] != y_test.shape[0]:
+        raise ValueError(f"features and targets disagree in rows: test {x_test.shape[0]} vs {y_test.shape[0]}")
+    if y_train.shape[1] != y_test.shape[1]:
+        raise ValueError(f"train and test widths differ: y {tuple(y_train.shape)} / {tuple(y_test.shape)}")
+    return r2_score(ridge_predict(x_train, y_train, x_test, ridge=ridge), y_test).float()
 
 
-def ridge_predict(
-    x_train: Tensor, y_train: Tensor, x_test: Tensor, ridge: float = 1e-3, *, n_test: int | None = None,
-    d_out: int | None = None,
-) -> Tensor:
+def ridge_predict(x_train: Tensor, y_train: Tensor, x_test: Tensor, ridge: float = 1e-3) -> Tensor:
     """Test predictions `(N_test, D_out)` (float64) of a ridge regression from features to targets.
 
     Features are standardised with the train set's mean and std; a feature whose train std is below
     1e-6 of the largest (constant up to rounding, e.g. a PCA coordinate beyond the train set's rank)
     carries no train information and is dropped, so it cannot blow up test predictions. A bias column
     is added (not penalised), and W = (XᵀX + ridge·N·I)⁻¹ XᵀY is solved in float64,
-    i.e. `ridge` weighs the squared weights against the *mean* squared error. `n_test` / `d_out`: the
-    test targets' rows and width, checked against the features when given (ridge_probe passes them).
+    i.e. `ridge` weighs the squared weights against the *mean* squared error.
     """
     x_train, x_test = _as_matrix(x_train, "x_train"), _as_matrix(x_test, "x_test")
     y_train = _as_matrix(y_train, "y_train")
-    n_test = x_test.shape[0] if n_test is None else n_test
-    d_out = y_train.shape[1] if d_out is None else d_out
-    if x_train.shape[0] != y_train.shape[0] or x_test.shape[0] != n_test:
-        raise ValueError(
-            f"features and targets disagree in rows: train {x_train.shape[0]} vs {y_train.shape[0]}, "
-            f"test {x_test.shape[0]} vs {n_test}"
-        )
-    if x_train.shape[1] != x_test.shape[1] or y_train.shape[1] != d_out:
-        raise ValueError(f"train and test widths differ: x {tuple(x_train.shape)} / {tuple(x_test.shape)}, "
-                         f"y {tuple(y_train.shape)} / ({n_test}, {d_out})")
+    if x_train.shape[0] != y_train.shape[0]:
+        raise ValueError(f"features and targets disagree in rows: train {x_train.shape[0]} vs {y_train.shape[0]}")
+    if x_train.shape[1] != x_test.shape[1]:
+        raise ValueError(f"train and test widths differ: x {tuple(x_train.shape)} / {tuple(x_test.shape)}")
     if x_train.shape[0] < 2 or x_test.shape[0] < 1:
         raise ValueError(f"ridge_probe needs >= 2 train rows and >= 1 test row, got {x_train.shape[0]} and {x_test.shape[0]}")
     mean = x_train.mean(dim=0)

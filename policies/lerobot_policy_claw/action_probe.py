@@ -101,7 +101,8 @@ def _per_dim(values: Tensor, names: list[str]) -> dict[str, float | None]:
 
 def _mean(values: Tensor) -> float | None:
     finite = values[~torch.isnan(values)]
-    return float(finite.mean()) if finite.numel() else None
+    # float64: a float32 mean of R² values near -60 is only good to ~4e-6.
+    return float(finite.double().mean()) if finite.numel() else None
 
 
 class _FrameReader:
@@ -209,30 +210,21 @@ def _pixel_features(diff: Tensor, train: Tensor, k: int) -> tuple[Tensor, int]:
     return pca_apply(diff, mean, components), int(components.shape[0])
 
 
-def _cross_validated(
-    z: Tensor, pixels_of_fold: list[Tensor], targets: dict[str, Tensor], folds: list[Tensor], dims: dict[str, int | None],
-) -> dict[str, dict[str, Any]]:
-    """The `cv` block of each probe: ridge fits on every fold's train rows, scored with `out_of_fold_r2`.
-
-    `targets`: name -> `(N, D)`; keys `<name>` probe z and `<name>_pixels` the fold's pixel features;
-    `dims[name]`: how many leading dimensions the headline averages (None = all)."""
-    out = {}
-    for name, target in targets.items():
-        for suffix, features in (("", [z] * len(folds)), ("_pixels", pixels_of_fold)):
-            preds = [ridge_predict(f[~test], target[~test], f[test]) for f, test in zip(features, folds, strict=True)]
-            per_fold, pooled = out_of_fold_r2(preds, [target[test] for test in folds])
-            n = dims[name]
-            values = [_mean(row[:n]) for row in per_fold]
-            finite = [v for v in values if v is not None]
-            out[name + suffix] = {
-                "folds": len(folds),
-                "pooled": _mean(pooled[:n]),
-                "std": float(np.std(finite, ddof=1)) if len(finite) > 1 else None,
-                "values": values,
-                "test_pairs": [int(test.sum()) for test in folds],
-                "r2": pooled,
-            }
-    return out
+def _cv_block(features: list[Tensor], target: Tensor, folds: list[Tensor], dims: int | None, names: list[str]) -> dict:
+    """A probe's `cv` block: ridge fits from `features[j]` (fold j's features) on every fold's train
+    rows, scored with `out_of_fold_r2`; the headline averages the first `dims` dimensions (None = all)."""
+    preds = [ridge_predict(f[~test], target[~test], f[test]) for f, test in zip(features, folds, strict=True)]
+    per_fold, pooled = out_of_fold_r2(preds, [target[test] for test in folds])
+    values = [_mean(row[:dims]) for row in per_fold]
+    finite = [v for v in values if v is not None]
+    return {
+        "folds": len(folds),
+        "pooled": _mean(pooled[:dims]),
+        "std": float(np.std(finite, ddof=1)) if len(finite) > 1 else None,
+        "values": values,
+        "test_pairs": [int(test.sum()) for test in folds],
+        "r2": _per_dim(pooled, names),
+    }
 
 
 def action_probe(
@@ -310,17 +302,13 @@ def action_probe(
         }
     if folds:
         held_out = episode_folds(episodes, folds)
-        targets, dims = {"action": target}, {"action": 3}
-        if next_state is not None:
-            targets["leak"], dims["leak"] = next_state, None
         pixels_of_fold = [_pixel_features(diff, ~t, k)[0] for t in held_out]
-        cv = _cross_validated(z, pixels_of_fold, targets, held_out, dims)
-        for block, key, dim_names in (("action_probe", "action", names), ("pixel_anchor", "action_pixels", names)):
-            out[block]["cv"] = {**cv[key], "r2": _per_dim(cv[key]["r2"], dim_names)}
+        z_of_fold = [z] * len(held_out)
+        out["action_probe"]["cv"] = _cv_block(z_of_fold, target, held_out, 3, names)
+        out["pixel_anchor"]["cv"] = _cv_block(pixels_of_fold, target, held_out, 3, names)
         if next_state is not None:
-            out["leakage_probe"]["cv"] = {**cv["leak"], "r2": _per_dim(cv["leak"]["r2"], state_names)}
-            out["leakage_probe"]["pixel_anchor_cv"] = {**cv["leak_pixels"],
-                                                        "r2": _per_dim(cv["leak_pixels"]["r2"], state_names)}
+            out["leakage_probe"]["cv"] = _cv_block(z_of_fold, next_state, held_out, None, state_names)
+            out["leakage_probe"]["pixel_anchor_cv"] = _cv_block(pixels_of_fold, next_state, held_out, None, state_names)
     return out
 
 
