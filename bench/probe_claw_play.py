@@ -42,7 +42,7 @@ from lerobot_policy_claw.processor_claw import resize_frames
 
 from lerobot_claw import CLAW, VPSDE, LatentActionModel, UViT, adversarial_weight, effective_rank, psnr
 from lerobot_claw.lam_view import shift_clips
-from lerobot_claw.probes import pca_apply, pca_fit, ridge_probe
+from lerobot_claw.probes import episode_folds, out_of_fold_r2, pca_apply, pca_fit, ridge_predict, ridge_probe
 
 TRAIN_SEEDS = {"ur5e": 100_000, "hand": 200_000}  # claw-demo's play seeds
 PROBE_SEED = 900_000
@@ -171,6 +171,20 @@ class Probe:
         pred = y_tr[idx].mean(1)
         return (1 - ((pred - y_te) ** 2).sum(0) / ((y_te - y_te.mean(0)) ** 2).sum(0)).float()
 
+    def cv_r2(self, z: torch.Tensor, key: str, folds: int) -> tuple[torch.Tensor, torch.Tensor]:
+        """Pooled out-of-fold R² over `folds` episode folds (claw-diagnose's `cv` figure) of z and of
+        the pixel anchor (its PCA refitted on each fold's train rows): `(z (D,), pixel (D,))`."""
+        y, tests = self.pairs[key], episode_folds(self.pairs["episode"], folds)
+        diff = (self.pairs["next"] - self.pairs["prev"]).flatten(1)
+        pz, pp = [], []
+        for test in tests:
+            pz.append(ridge_predict(z[~test], y[~test], z[test]))
+            mean, components = pca_fit(diff[~test], z.shape[1])
+            f = pca_apply(diff, mean, components)
+            pp.append(ridge_predict(f[~test], y[~test], f[test]))
+        truth = [y[test] for test in tests]
+        return out_of_fold_r2(pz, truth)[1], out_of_fold_r2(pp, truth)[1]
+
     def measure(self, lam: LatentActionModel) -> dict[str, torch.Tensor]:
         z = self.latents(lam)
         return {"action": self.r2(z[self.train], z[~self.train], "action"),
@@ -295,6 +309,9 @@ def main() -> None:
                    help="probe on this dataset's decoded video (claw-demo's datasets/probe_play_ur5e: the same seeds); "
                         "actions and end-effector positions stay the rendered run's")
     p.add_argument("--video-backend", default="torchcodec", help="decoder for --train-from / --probe-from")
+    p.add_argument("--probe-folds", type=int, default=0,
+                   help="also print the final action and leak probes cross-validated over this many episode folds "
+                        "(claw-diagnose --probe_folds: pooled out-of-fold R²); 0 = off")
     args = p.parse_args()
     torch.set_num_threads(args.threads)
     torch.manual_seed(args.seed)
@@ -481,6 +498,14 @@ def main() -> None:
         md = probe_dec.measure(lam)
         print(f"RESULT decoded probe | R² xyz {fmt(md['action'])} | pixel anchor {fmt(probe_dec.pixel)} | leak R² "
               f"{fmt(md['leak'])} | erank {float(md['erank']):.2f}", flush=True)
+    if args.probe_folds:
+        for name, pr in (("rendered", probe), ("decoded", probe_dec)):
+            if pr is None:
+                continue
+            z = pr.latents(lam)
+            (a_z, a_px), (l_z, l_px) = pr.cv_r2(z, "action", args.probe_folds), pr.cv_r2(z, "ee_next", args.probe_folds)
+            print(f"RESULT {args.probe_folds}-fold {name} probe | R² xyz {fmt(a_z)} | pixel anchor {fmt(a_px)} | "
+                  f"leak R² {fmt(l_z)} (pixel {fmt(l_px)})", flush=True)
 
 
 if __name__ == "__main__":
