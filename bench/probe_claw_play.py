@@ -192,8 +192,8 @@ class Probe:
                 "leak": self.r2(z[self.train], z[~self.train], "ee_next"), "erank": effective_rank(z)}  # fmt: skip
 
 
-def fmt(r2: torch.Tensor) -> str:
-    return "/".join(f"{v:.2f}" for v in r2.tolist()) + f" (mean {float(r2.mean()):.2f})"
+def fmt(r2: torch.Tensor, digits: int = 2) -> str:
+    return "/".join(f"{v:.{digits}f}" for v in r2.tolist()) + f" (mean {float(r2.mean()):.{digits}f})"
 
 
 @torch.no_grad()
@@ -504,8 +504,8 @@ def main() -> None:
                 continue
             z = pr.latents(lam)
             (a_z, a_px), (l_z, l_px) = pr.cv_r2(z, "action", args.probe_folds), pr.cv_r2(z, "ee_next", args.probe_folds)
-            print(f"RESULT {args.probe_folds}-fold {name} probe | R² xyz {fmt(a_z)} | pixel anchor {fmt(a_px)} | "
-                  f"leak R² {fmt(l_z)} (pixel {fmt(l_px)})", flush=True)
+            print(f"RESULT {args.probe_folds}-fold {name} probe | R² xyz {fmt(a_z, 3)} | pixel anchor {fmt(a_px, 3)} | "
+                  f"leak R² {fmt(l_z, 3)} (pixel {fmt(l_px, 3)})", flush=True)
 
 
 if __name__ == "__main__":
