@@ -42,7 +42,7 @@ from lerobot_policy_claw.processor_claw import resize_frames
 
 from lerobot_claw import CLAW, VPSDE, LatentActionModel, UViT, adversarial_weight, effective_rank, psnr
 from lerobot_claw.lam_view import shift_clips
-from lerobot_claw.probes import episode_folds, out_of_fold_r2, pca_apply, pca_fit, ridge_predict, ridge_probe
+from lerobot_claw.probes import cross_validated_ridge, episode_folds, pca_apply, pca_fit, ridge_probe
 
 TRAIN_SEEDS = {"ur5e": 100_000, "hand": 200_000}  # claw-demo's play seeds
 PROBE_SEED = 900_000
@@ -171,19 +171,14 @@ class Probe:
         pred = y_tr[idx].mean(1)
         return (1 - ((pred - y_te) ** 2).sum(0) / ((y_te - y_te.mean(0)) ** 2).sum(0)).float()
 
-    def cv_r2(self, z: torch.Tensor, key: str, folds: int) -> tuple[torch.Tensor, torch.Tensor]:
+    def cv_r2(self, z: torch.Tensor, keys: tuple[str, ...], folds: int) -> dict[str, tuple[torch.Tensor, torch.Tensor]]:
         """Pooled out-of-fold R² over `folds` episode folds (claw-diagnose's `cv` figure) of z and of
-        the pixel anchor (its PCA refitted on each fold's train rows): `(z (D,), pixel (D,))`."""
-        y, tests = self.pairs[key], episode_folds(self.pairs["episode"], folds)
+        the pixel anchor (its PCA refitted on each fold's train rows): key -> `(z (D,), pixel (D,))`."""
+        tests = episode_folds(self.pairs["episode"], folds)
         diff = (self.pairs["next"] - self.pairs["prev"]).flatten(1)
-        pz, pp = [], []
-        for test in tests:
-            pz.append(ridge_predict(z[~test], y[~test], z[test]))
-            mean, components = pca_fit(diff[~test], z.shape[1])
-            f = pca_apply(diff, mean, components)
-            pp.append(ridge_predict(f[~test], y[~test], f[test]))
-        truth = [y[test] for test in tests]
-        return out_of_fold_r2(pz, truth)[1], out_of_fold_r2(pp, truth)[1]
+        pixels = [pca_apply(diff, *pca_fit(diff[~test], z.shape[1])) for test in tests]
+        return {key: (cross_validated_ridge(z, self.pairs[key], tests)[1], cross_validated_ridge(pixels, self.pairs[key], tests)[1])
+                for key in keys}  # fmt: skip
 
     def measure(self, lam: LatentActionModel) -> dict[str, torch.Tensor]:
         z = self.latents(lam)
@@ -502,8 +497,8 @@ def main() -> None:
         for name, pr in (("rendered", probe), ("decoded", probe_dec)):
             if pr is None:
                 continue
-            z = pr.latents(lam)
-            (a_z, a_px), (l_z, l_px) = pr.cv_r2(z, "action", args.probe_folds), pr.cv_r2(z, "ee_next", args.probe_folds)
+            cv = pr.cv_r2(pr.latents(lam), ("action", "ee_next"), args.probe_folds)
+            (a_z, a_px), (l_z, l_px) = cv["action"], cv["ee_next"]
             print(f"RESULT {args.probe_folds}-fold {name} probe | R² xyz {fmt(a_z, 3)} | pixel anchor {fmt(a_px, 3)} | "
                   f"leak R² {fmt(l_z, 3)} (pixel {fmt(l_px, 3)})", flush=True)
 

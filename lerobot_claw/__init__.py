@@ -9,6 +9,7 @@ from .planner import CEMResult, mpc_cem, nearest_neighbour_actions, run_mpc
 from .presets import PRESETS, build_claw
 from .probes import (
     chance_action_error,
+    cross_validated_ridge,
     episode_folds,
     episode_split,
     nearest_neighbour_action_error,
@@ -44,6 +45,7 @@ __all__ = [
     "adversarial_weight",
     "build_claw",
     "chance_action_error",
+    "cross_validated_ridge",
     "effective_rank",
     "episode_folds",
     "episode_split",

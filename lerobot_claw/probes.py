@@ -4,7 +4,8 @@ Pure torch, no LeRobot: `claw-diagnose` feeds them latents and frame differences
 can feed them anything `(N, D)`.
 
 - `ridge_probe`: held-out R² per output dimension of a linear read-out fitted on a train split
-  (`ridge_predict`: the same fit's predictions).
+  (`ridge_predict`: the same fit's predictions; `cross_validated_ridge`: one fit per fold, scored
+  by `out_of_fold_r2`).
 - `pca_fit` / `pca_apply`: principal components, for the pixel anchor (PCA of the raw frame
   difference to as many components as the latent has dimensions).
 - `pixel_difference_features`: o_{i+s} - o_i flattened, the anchor's raw input.
@@ -117,6 +118,18 @@ def out_of_fold_r2(predictions: list[Tensor], targets: list[Tensor]) -> tuple[Te
     pooled = 1.0 - torch.cat([(t - p).pow(2) for p, t in zip(preds, trues, strict=True)]).mean(dim=0) / var
     nan = torch.full_like(pooled, math.nan)
     return torch.where(constant, nan, per_fold).float(), torch.where(constant, nan, pooled).float()
+
+
+def cross_validated_ridge(
+    features: Tensor | list[Tensor], target: Tensor, folds: list[Tensor], ridge: float = 1e-3
+) -> tuple[Tensor, Tensor]:
+    """`out_of_fold_r2` of one ridge fit per fold: fold j fits on the rows outside `folds[j]` (a
+    boolean test mask, e.g. from `episode_folds`) and predicts the rows inside it. `features`: one
+    `(N, D_in)` tensor for every fold, or a list with fold j's own features (a PCA refitted per fold)."""
+    per_fold = features if isinstance(features, list) else [features] * len(folds)
+    target = _as_matrix(target, "target")
+    preds = [ridge_predict(f[~test], target[~test], f[test], ridge=ridge) for f, test in zip(per_fold, folds, strict=True)]
+    return out_of_fold_r2(preds, [target[test] for test in folds])
 
 
 def pca_fit(x: Tensor, k: int) -> tuple[Tensor, Tensor]:

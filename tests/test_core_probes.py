@@ -9,6 +9,7 @@ import torch
 
 from lerobot_claw import (
     chance_action_error,
+    cross_validated_ridge,
     episode_folds,
     episode_split,
     nearest_neighbour_action_error,
@@ -185,6 +186,9 @@ def test_cross_validated_ridge_r2_reads_a_linear_map_and_not_noise():
         preds = [ridge_predict(latents[~t], actions[~t], latents[t]) for t in folds]
         per_fold, pooled = out_of_fold_r2(preds, [actions[t] for t in folds])
         assert per_fold.shape == (4, 3) and pooled.shape == (3,)
+        # cross_validated_ridge is that loop (one features tensor, or one per fold).
+        for features in (latents, [latents] * len(folds)):
+            assert all(torch.equal(a, b) for a, b in zip(cross_validated_ridge(features, actions, folds), (per_fold, pooled)))
         assert ((per_fold >= low) & (per_fold <= high)).all() and ((pooled >= low) & (pooled <= high)).all(), per_fold
         # ridge_probe is the same fit scored on one fold against that fold's own mean.
         r2 = ridge_probe(latents[~folds[0]], actions[~folds[0]], latents[folds[0]], actions[folds[0]])

@@ -15,8 +15,8 @@ Results (docs/claw.md, "Action probe"):
 - `leakage_probe` (if the dataset has `observation.state`): ridge R² of z against the *next
   absolute* state s_{i+s} (what a leaking latent encodes), and the pixel anchor on the same target.
 - `cv` in each of the three (with `folds` >= 2): the same probes under k-fold cross-validation over
-  whole episodes (`lerobot_claw.episode_folds`; the PCA refitted in each fold), scored with
-  `lerobot_claw.out_of_fold_r2`: the pooled out-of-fold R² per dimension and its headline, the
+  whole episodes (`lerobot_claw.episode_folds`; the PCA refitted in each fold), fitted and scored by
+  `lerobot_claw.cross_validated_ridge` (`out_of_fold_r2`): the pooled out-of-fold R² per dimension and its headline, the
   headline per fold and the folds' standard deviation. The standard split scores a quarter of the
   episodes, so its figure moves with which episodes those are; the folds score every episode once
   and say by how much (docs/claw.md, "Action probe").
@@ -37,14 +37,13 @@ from torch import Tensor
 
 from lerobot_claw import (
     chance_action_error,
+    cross_validated_ridge,
     episode_folds,
     episode_split,
     nearest_neighbour_action_error,
-    out_of_fold_r2,
     pca_apply,
     pca_fit,
     pixel_difference_features,
-    ridge_predict,
     ridge_probe,
 )
 
@@ -210,11 +209,10 @@ def _pixel_features(diff: Tensor, train: Tensor, k: int) -> tuple[Tensor, int]:
     return pca_apply(diff, mean, components), int(components.shape[0])
 
 
-def _cv_block(features: list[Tensor], target: Tensor, folds: list[Tensor], dims: int | None, names: list[str]) -> dict:
-    """A probe's `cv` block: ridge fits from `features[j]` (fold j's features) on every fold's train
-    rows, scored with `out_of_fold_r2`; the headline averages the first `dims` dimensions (None = all)."""
-    preds = [ridge_predict(f[~test], target[~test], f[test]) for f, test in zip(features, folds, strict=True)]
-    per_fold, pooled = out_of_fold_r2(preds, [target[test] for test in folds])
+def _cv_block(features: Tensor | list[Tensor], target: Tensor, folds: list[Tensor], dims: int | None, names: list[str]) -> dict:
+    """A probe's `cv` block from `cross_validated_ridge` (`features`: one tensor, or fold j's own);
+    the headline averages the first `dims` dimensions (None = all)."""
+    per_fold, pooled = cross_validated_ridge(features, target, folds)
     values = [_mean(row[:dims]) for row in per_fold]
     finite = [v for v in values if v is not None]
     return {
@@ -303,11 +301,10 @@ def action_probe(
     if folds:
         held_out = episode_folds(episodes, folds)
         pixels_of_fold = [_pixel_features(diff, ~t, k)[0] for t in held_out]
-        z_of_fold = [z] * len(held_out)
-        out["action_probe"]["cv"] = _cv_block(z_of_fold, target, held_out, 3, names)
+        out["action_probe"]["cv"] = _cv_block(z, target, held_out, 3, names)
         out["pixel_anchor"]["cv"] = _cv_block(pixels_of_fold, target, held_out, 3, names)
         if next_state is not None:
-            out["leakage_probe"]["cv"] = _cv_block(z_of_fold, next_state, held_out, None, state_names)
+            out["leakage_probe"]["cv"] = _cv_block(z, next_state, held_out, None, state_names)
             out["leakage_probe"]["pixel_anchor_cv"] = _cv_block(pixels_of_fold, next_state, held_out, None, state_names)
     return out
 
