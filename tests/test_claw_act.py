@@ -242,6 +242,41 @@ def test_channels_last_changes_the_layout_only():
     assert all(t.is_contiguous() for t in nhwc.state_dict().values())  # safetensors saves it as is
 
 
+def test_backbone_image_size_resizes_before_the_backbone_only():
+    """backbone_image_size=N is the default policy fed frames resized to N (same weights and keys, same
+    loss and gradients), with the backbone seeing N x N and combined with channels_last; the default
+    (None) leaves the frames alone, and a size below 8 is refused."""
+    torch.manual_seed(0)
+    frames = torch.rand(2, 3, 64, 64)
+    batch = {"observation.state": torch.randn(2, 2), "action": torch.randn(2, 4, 2),
+             "action_is_pad": torch.zeros(2, 4, dtype=torch.bool)}
+    plain = ClawActPolicy(tiny_config("scratch", 2, True))
+    assert plain.config.backbone_image_size is None
+    resized = ClawActPolicy(tiny_config("scratch", 2, True, backbone_image_size=32, channels_last=True))
+    resized.load_state_dict(plain.state_dict())
+    assert list(resized.state_dict()) == list(plain.state_dict())
+    seen = {}
+    for name, policy in (("plain", plain), ("resized", resized)):
+        stem = next(iter(policy.model.backbone.children()))
+        stem.register_forward_pre_hook(lambda m, a, name=name: seen.__setitem__(name, a[0]))
+    small = torch.nn.functional.interpolate(frames, size=(32, 32), mode="bilinear", antialias=True)
+    losses, grads = [], []
+    for policy, image in ((plain, small), (resized, frames)):
+        policy.eval()
+        loss, _ = policy.forward({**batch, CAMERA: image})
+        loss.backward()
+        losses.append(loss.detach())
+        grads.append(policy.model.backbone.conv1.weight.grad)
+    assert tuple(seen["resized"].shape) == (2, 3, 32, 32)
+    assert seen["resized"].is_contiguous(memory_format=torch.channels_last)
+    torch.testing.assert_close(losses[1], losses[0], rtol=1e-5, atol=1e-6)
+    torch.testing.assert_close(grads[1], grads[0], rtol=1e-4, atol=1e-6)
+    # At 64 px the two policies see different images, so their losses differ.
+    assert not torch.allclose(plain.forward({**batch, CAMERA: frames})[0], losses[1])
+    with pytest.raises(ValueError, match="backbone_image_size"):
+        tiny_config("scratch", 2, True, backbone_image_size=4)
+
+
 def test_pretrain_lowers_l1_and_predicts_unit_norm(pretrain_run, latent_dataset):
     ckpt, proc = pretrain_run
     losses = logged_losses(proc)

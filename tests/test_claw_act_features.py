@@ -89,10 +89,10 @@ def test_bad_layer_is_refused():
 
 def test_cut_round_trips_and_finetune_keeps_it(tmp_path):
     torch.manual_seed(0)
-    pre = make(stage="pretrain", action_dim=32, state=False, backbone_layer="layer2")
+    pre = make(stage="pretrain", action_dim=32, state=False, backbone_layer="layer2", backbone_image_size=32)
     pre.save_pretrained(tmp_path / "pre")
     loaded = ClawActPolicy.from_pretrained(tmp_path / "pre")
-    assert loaded.config.backbone_layer == "layer2"
+    assert loaded.config.backbone_layer == "layer2" and loaded.config.backbone_image_size == 32
     assert all(torch.equal(v, pre.state_dict()[k]) for k, v in loaded.state_dict().items())
 
     inputs, outputs = features()
@@ -105,12 +105,16 @@ def test_cut_round_trips_and_finetune_keeps_it(tmp_path):
     cfg.__post_init__()
     ft = ClawActPolicy.from_pretrained(tmp_path / "pre", config=cfg)
     assert ft.config.backbone_layer == "layer2" and ft.config.backbone_frozen
+    assert ft.config.backbone_image_size == 32  # the resize is architecture: inherited, not re-given
+    seen = []
+    next(iter(ft.model.backbone.children())).register_forward_pre_hook(lambda m, a: seen.append(a[0].shape))
     pre_sd, ft_sd = pre.state_dict(), ft.state_dict()
     backbone = [k for k in ft_sd if k.startswith("model.backbone.")]
     assert backbone and all(torch.equal(ft_sd[k], pre_sd[k]) for k in backbone)
     assert torch.equal(ft_sd["model.encoder_img_feat_input_proj.weight"], pre_sd["model.encoder_img_feat_input_proj.weight"])
     assert not any(p.requires_grad for p in ft.model.backbone.parameters())
     assert ft.predict_action_chunk(batch()).shape[-1] == 4
+    assert seen and all(tuple(shape[-2:]) == (32, 32) for shape in seen)
 
 
 def test_use_state_false_drops_the_state_in_every_stage():

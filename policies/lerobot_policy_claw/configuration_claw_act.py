@@ -57,6 +57,11 @@ class ClawActConfig(ACTConfig):
             (~1e-6). On a CPU it is ~10 % faster per train step with the backbone cut after `layer2`
             (claw-demo's cpu preset sets it) and 25-40 % *slower* with ACT's full ResNet-18
             (bench/bench_claw_act.py --baseline channels_first), so the default is ACT's own layout.
+        backbone_image_size: Resize every camera image to this many pixels square (bilinear, antialiased)
+            just before the ResNet backbone, in every stage and at inference, so datasets and the env keep
+            their frame size. `None` (the default, ACT's behaviour) feeds the frames at their own size.
+            The backbone's cost goes with the pixel count (and the image tokens with it); it is an
+            architecture field a fine-tune inherits from its pretrain checkpoint.
 
     All other fields are ACT's (see `ACTConfig`). `pretrained_backbone_weights` keeps ACT's ImageNet
     default; set it to `null` to work offline.
@@ -68,6 +73,7 @@ class ClawActConfig(ACTConfig):
     use_state: bool = True
     pretrain_targets: str = "latent"
     channels_last: bool = False
+    backbone_image_size: int | None = None
 
     # Paper: Adam, lr 1e-4 (ACT's defaults are 1e-5 with weight decay 1e-4).
     optimizer_lr: float = 1e-4
@@ -96,6 +102,10 @@ class ClawActConfig(ACTConfig):
         if self.backbone_layer not in BACKBONE_LAYERS:
             raise ValueError(
                 f"--policy.backbone_layer must be one of {', '.join(BACKBONE_LAYERS)}; got {self.backbone_layer!r}."
+            )
+        if self.backbone_image_size is not None and self.backbone_image_size < 8:
+            raise ValueError(
+                f"--policy.backbone_image_size must be at least 8 pixels (or null); got {self.backbone_image_size}."
             )
         # The ACTION mode is owned by the stage. Latent targets must stay on the unit sphere (a
         # MEAN_STD-normalised latent is not unit-norm, so the projected head could not fit it), while

@@ -91,6 +91,9 @@ class ClawActPolicy(ACTPolicy):
             self.model.action_head.load_state_dict(head.state_dict())
         if config.backbone_frozen and hasattr(self.model, "backbone"):
             self.model.backbone.requires_grad_(False)
+        if config.backbone_image_size is not None and hasattr(self.model, "backbone"):
+            # Registered before the channels-last hook, so the resized image is what gets re-laid out.
+            self.model.backbone.register_forward_pre_hook(_resize_hook(config.backbone_image_size))
         if config.channels_last and hasattr(self.model, "backbone"):
             # A hook, not a wrapper module: the state-dict keys (and so every checkpoint) stay ACT's.
             self.model.backbone.register_forward_pre_hook(_to_channels_last)
@@ -200,6 +203,20 @@ class ClawActPolicy(ACTPolicy):
             logger.warning("claw_act load from %s: missing %s, unexpected %s", where, missing, unexpected)
         model.reinitialised_keys = list(missing)
         return model
+
+
+def _resize_hook(size: int):
+    """A backbone forward pre-hook resizing its image input to `size` x `size` (bilinear, antialiased;
+    a no-op on images already that size). Parameters and checkpoint keys are untouched."""
+
+    def hook(module: nn.Module, args: tuple) -> tuple:
+        image = args[0]
+        if tuple(image.shape[-2:]) == (size, size):
+            return None
+        resized = F.interpolate(image, size=(size, size), mode="bilinear", antialias=True, align_corners=False)
+        return (resized, *args[1:])
+
+    return hook
 
 
 def _to_channels_last(module: nn.Module, args: tuple) -> tuple:
