@@ -12,7 +12,8 @@ with synchronisation. Rows:
 With `--baseline channels_first` the timed policy is claw_act with `channels_last=true` and the
 reference the same claw_act with ACT's layout (the default; same weights), so the ratio is what
 the channels-last backbone input buys; `--preset cpu` is claw-demo's
-cpu-preset ACT (width 128, ResNet cut after layer2; claw_act only, so only with that baseline).
+cpu-preset ACT (width 128, ResNet cut after layer2, frames resized to 32 px; claw_act only, so only
+with that baseline).
 
     .venv/bin/python bench/bench_claw_act.py [--iters 30] [--batch_size 4] [--preset small|medium|act|cpu] [--threads 1]
     .venv/bin/python bench/bench_claw_act.py --preset cpu --batch_size 16 --baseline channels_first
@@ -68,7 +69,7 @@ REFERENCES = {
     "channels_first": ("NCHW", "claw_act in ACT's layout; timed: claw_act --policy.channels_last=true"),
 }
 # Fields LeRobot's ACT does not have, per preset (claw_act only).
-CLAW_ONLY = {"cpu": dict(backbone_layer="layer2")}
+CLAW_ONLY = {"cpu": dict(backbone_layer="layer2", backbone_image_size=32)}
 
 
 def make_configs(stage: str, preset: str, device: str) -> tuple[ACTConfig, ClawActConfig]:

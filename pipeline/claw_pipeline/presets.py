@@ -78,13 +78,16 @@ _TINY_ACT = (
 # wide (128, feed-forward 512). docs/claw_act.md, "What made scratch learn": the width took Cover
 # from 0.10 to 0.55 on held-out seeds; in claw-demo its ACT stages take 20-30 % longer than at 64.
 # Channels-last images make this cut backbone's train step ~10 % cheaper on a CPU (docs/claw_act.md,
-# "Speed"; with the full ResNet-18 they cost 25-40 %, hence not claw_act's default).
+# "Speed"; with the full ResNet-18 they cost 25-40 %, hence not claw_act's default). The backbone sees
+# the 64-px frames resized to 32 px (a 4x4 map): its train step costs 0.43x, the stages about 0.66x, and
+# scratch learns as at 64 px (docs/claw_act.md, "The backbone at 32 px"); datasets and env stay at 64.
 _CPU_ACT = (
     "--policy.dim_model=128",
     "--policy.dim_feedforward=512",
     *(a for a in _TINY_ACT if not a.startswith(("--policy.dim_model=", "--policy.dim_feedforward="))),
     "--policy.backbone_layer=layer2",
     "--policy.channels_last=true",
+    "--policy.backbone_image_size=32",
 )
 
 # The options of docs/model.md, "Latents that carry the action" (each a flag whose default is the
