@@ -79,8 +79,9 @@ _TINY_ACT = (
 # from 0.10 to 0.55 on held-out seeds; in claw-demo its ACT stages take 20-30 % longer than at 64.
 # Channels-last images make this cut backbone's train step ~10 % cheaper on a CPU (docs/claw_act.md,
 # "Speed"; with the full ResNet-18 they cost 25-40 %, hence not claw_act's default). The backbone sees
-# the 64-px frames resized to 32 px (a 4x4 map): its train step costs 0.43x, the stages about 0.66x, and
-# scratch learns as at 64 px (docs/claw_act.md, "The backbone at 32 px"); datasets and env stay at 64.
+# the 64-px frames resized to 32 px (a 4x4 map): its train step costs 0.43x, the demo's ACT stages
+# 0.5-0.8x, and scratch learns as at 64 px over three seeds (docs/claw_act.md, "A 32-px backbone
+# input"); datasets and env stay at 64.
 _CPU_ACT = (
     "--policy.dim_model=128",
     "--policy.dim_feedforward=512",
