@@ -169,9 +169,12 @@ PRESETS: dict[str, Preset] = {
         # docs/claw_act.md, "What made scratch learn": on the table layouts the tiny ACT cut after
         # ResNet layer2 (an 8x8 map, 814 K parameters) learns Push and Push-and-Cover from 20 demos in
         # 2000 steps (0.70 / 0.60 on held-out seeds); 300 steps of the layer4 ACT learned nothing.
+        # With the 32-px backbone input 1000 steps (every row the same) keep scratch on its targets over
+        # three seeds (Push 0.65 against 0.67 at 2000, Cover 0.43 against 0.55) and bring make demo
+        # under issue 10's 30 min on a 2-core EPYC (docs/log-2026-12-22.md, section 12).
         pretrain_steps=1000,
-        finetune_steps=2000,
-        scratch_steps=2000,
+        finetune_steps=1000,
+        scratch_steps=1000,
         act_batch_size=16,
         act_args=_CPU_ACT,
         viz_horizon=8,
