@@ -13,7 +13,7 @@ Play is recorded on the `wide` layouts; the demos and every evaluation on the pr
 Examples:
 
 ```bash
-claw-demo                                   # CPU default into outputs/claw-demo (≈ 35 min on 2 cores)
+claw-demo                                   # CPU default into outputs/claw-demo (≈ 25-30 min on 2 cores)
 claw-demo --quick --output_dir=/tmp/smoke   # every stage with tiny sizes (CI smoke test, ≤ 3 min)
 claw-demo --preset=gpu --device=cuda        # paper-sized CLAW, ImageNet ResNet-18 in ACT
 claw-demo --redo=[train_claw]               # force one stage (and nothing else) to run again
@@ -48,7 +48,7 @@ IMAGENET_WEIGHTS = "ResNet18_Weights.IMAGENET1K_V1"
 class DemoConfig:
     # Where everything goes (datasets/, train/, eval/, viz/, logs/, report.md, report.json).
     output_dir: Path = Path("outputs/claw-demo")
-    # Size preset: cpu (default, ≈ 35 min on 2 cores) | quick (CI smoke test) | gpu.
+    # Size preset: cpu (default, ≈ 25-30 min on 2 cores) | quick (CI smoke test) | gpu.
     preset: str = "cpu"
     # Shorthand for --preset=quick.
     quick: bool = False

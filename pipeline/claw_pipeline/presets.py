@@ -1,6 +1,6 @@
 """Size presets of the `claw-demo` pipeline: how much data, how many steps, how big the models are.
 
-`cpu` is the default (the README's main job: ≈ 35 min on 2 cores; docs/walkthrough.md has the stage
+`cpu` is the default (the README's main job: ≈ 25-30 min on 2 cores; docs/walkthrough.md has the stage
 times), `quick` is the CI smoke test (≤ 3 min: every stage runs, the numbers are too small to mean
 anything), `gpu` is for a user with an accelerator (the paper-sized CLAW, an ImageNet ResNet-18 in ACT, more data and steps).
 Every number can be overridden from the command line (see `claw_pipeline.demo.DemoConfig`).
