@@ -26,14 +26,15 @@ import statistics
 import time
 from dataclasses import replace
 
-import lerobot_policy_claw  # noqa: F401
 import torch
 import torch.nn.functional as F  # noqa: N812
 from lerobot.configs.types import FeatureType, PolicyFeature
 from lerobot.policies.act.configuration_act import ACTConfig
 from lerobot.policies.act.modeling_act import ACTPolicy
-from lerobot_policy_claw.configuration_claw_act import ClawActConfig
-from lerobot_policy_claw.modeling_claw_act import ClawActPolicy
+
+import lerobot_policy_claw  # noqa: F401
+from lerobot_policy_claw.claw_act.configuration_claw_act import ClawActConfig
+from lerobot_policy_claw.claw_act.modeling_claw_act import ClawActPolicy
 
 CAMERA = "observation.images.front"
 PRESETS = {
@@ -61,7 +62,7 @@ PRESETS = {
     ),
     "act": dict(),  # LeRobot's ACT defaults (52 M parameters, chunk 100)
 }
-# claw_pipeline.presets._CPU_ACT, the claw-demo cpu preset's ACT: `small` twice as wide.
+# claw_pipeline.demo.presets._CPU_ACT, the claw-demo cpu preset's ACT: `small` twice as wide.
 PRESETS["cpu"] = {**PRESETS["small"], "dim_model": 128, "dim_feedforward": 512}
 # --baseline: (column label, what the reference policy is).
 REFERENCES = {

@@ -50,7 +50,7 @@ def make_clips(folder: Path, clips: int, frames: int, height: int, width: int) -
 
 
 def decode_only(videos: Path, size: tuple[int, int]) -> tuple[float, int]:
-    from claw_dataset_tools.video_io import decode_clip
+    from claw_dataset_tools.convert.video_io import decode_clip
 
     start, frames = time.perf_counter(), 0
     for path in sorted(videos.glob("*.webm")):
@@ -60,7 +60,7 @@ def decode_only(videos: Path, size: tuple[int, int]) -> tuple[float, int]:
 
 
 def convert(videos: Path, labels: Path, root: Path, workers: int, resize: int, clips_per_part: int) -> tuple[float, dict]:
-    from claw_dataset_tools.convert_ssv2 import ConvertSSv2Config, convert_ssv2
+    from claw_dataset_tools.convert.ssv2_cli import ConvertSSv2Config, convert_ssv2
 
     cfg = ConvertSSv2Config(
         videos_dir=videos, labels_dir=labels, repo_id="local/bench", root=root, resize=resize,

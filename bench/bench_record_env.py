@@ -20,7 +20,7 @@ def timed(recorder, seeds, max_steps, keep=False):
     wall, cpu = time.perf_counter(), time.process_time()
     for seed in seeds:
         ep = []
-        results.append(recorder.episode(seed, max_steps, lambda image, action: ep.append(image.copy() if keep else None)))
+        results.append(recorder.episode(seed, max_steps, lambda image, action: ep.append(image.copy() if keep else None)))  # noqa: B023  (called within this iteration)
         frames.append(ep)
     wall, cpu = time.perf_counter() - wall, time.process_time() - cpu
     n = sum(len(f) for f in frames)

@@ -5,7 +5,7 @@
 2. times `relabel_dataset` end to end (decode through LeRobot, LAM, side files, dataset writing,
    stats) → relabel frames/s;
 3. decodes the same windows up front, forms the same batches, and times only the LAM forward
-   (`encode_pairs`) → forward frames/s.
+   (`encode_window_pairs`) → forward frames/s.
 
 The ratio (target ≥ 0.8) says how much decoding and writing cost on top of inference. Both wall
 time and this process's CPU time are reported; on a shared CPU machine the CPU-time ratio (one
@@ -23,30 +23,25 @@ import tempfile
 import time
 from pathlib import Path
 
-import lerobot_policy_claw  # noqa: F401
 import numpy as np
 import pandas as pd
 import torch
-from claw_dataset_tools.relabel_lib import (
-    WindowFrames,
-    encode_pairs,
-    iterate_pairs,
-    load_lam,
-    make_windows,
-    read_frame_table,
-    relabel_dataset,
-    resolve_dtype,
-)
-from claw_dataset_tools.synthetic import make_synthetic_dataset
 from lerobot.datasets.lerobot_dataset import LeRobotDatasetMetadata
+
+import lerobot_policy_claw  # noqa: F401
+from claw_dataset_tools.relabel.job import relabel_dataset
+from claw_dataset_tools.relabel.lam import encode_window_pairs, iterate_pairs, load_lam, resolve_dtype
+from claw_dataset_tools.relabel.windows import WindowFrames, make_windows, read_frame_table
+from claw_dataset_tools.synthetic import make_synthetic_dataset
 
 CAMERA = "observation.images.front"
 
 
 def save_claw(path: Path, preset: str) -> None:
     from lerobot.configs.types import FeatureType, PolicyFeature
-    from lerobot_policy_claw.configuration_claw import ClawConfig
-    from lerobot_policy_claw.modeling_claw import ClawPolicy
+
+    from lerobot_policy_claw.claw.configuration_claw import ClawConfig
+    from lerobot_policy_claw.claw.modeling_claw import ClawPolicy
 
     cfg = ClawConfig(
         preset=preset, device="cpu", input_features={CAMERA: PolicyFeature(FeatureType.VISUAL, (3, 64, 64))}
@@ -71,10 +66,10 @@ def forward_only(
     prev = torch.cat([p for _, p, _ in pairs])
     nxt = torch.cat([n for _, _, n in pairs])
     autocast = resolve_dtype(dtype, torch.device(device))
-    encode_pairs(policy, prev[:batch_size], nxt[:batch_size], autocast)  # warm-up
+    encode_window_pairs(policy, prev[:batch_size], nxt[:batch_size], autocast)  # warm-up
     t0 = clocks()
     for i in range(0, prev.shape[0], batch_size):  # the relabel batches pairs in the same order
-        encode_pairs(policy, prev[i : i + batch_size], nxt[i : i + batch_size], autocast)
+        encode_window_pairs(policy, prev[i : i + batch_size], nxt[i : i + batch_size], autocast)
     if device.startswith("cuda"):
         torch.cuda.synchronize()
     return elapsed(t0), prev.shape[0]

@@ -19,14 +19,14 @@ import argparse
 import time
 from pathlib import Path
 
-import lerobot_policy_claw  # noqa: F401
 import torch
 import torch.nn.functional as F  # noqa: N812
 from lerobot.configs.default import DatasetConfig
 from lerobot.configs.policies import PreTrainedConfig
-from lerobot_policy_claw.scripts.claw_diagnose import DiagnoseConfig, _dataset, _load_policy
 
+import lerobot_policy_claw  # noqa: F401
 from lerobot_claw import build_claw, mpc_cem, network_calls, psnr
+from lerobot_policy_claw.diagnose.cli import DiagnoseConfig, _dataset, _load_policy
 
 ROWS = [("euler", 50), ("euler", 20), ("euler", 10), ("euler", 9), ("euler", 5),
         ("ddim", 9), ("heun", 4), ("heun", 3), ("dpmpp_2m", 9), ("dpmpp_2m", 5), ("dpmpp_2m", 4)]

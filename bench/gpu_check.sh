@@ -136,7 +136,7 @@ stage train
 # The CPU recipe, read now (it is being tuned): every flag except the ones this check sizes itself.
 mapfile -t RECIPE < <("$PY" -c '
 import sys
-from claw_pipeline.presets import PRESETS
+from claw_pipeline.demo.presets import PRESETS
 sized = {a.split("=", 1)[0] for a in sys.argv[1:]}
 print("\n".join(a for a in PRESETS["cpu"].claw_args if a.split("=", 1)[0] not in sized))
 ' "${SIZE_ARGS[@]}" "${EXTRA_ARGS[@]}" --policy.adversarial --policy.adversarial_steps)

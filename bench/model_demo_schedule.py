@@ -26,7 +26,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "pipeline"))
 
-from claw_pipeline.demo import DemoConfig, Pipeline  # noqa: E402
+from claw_pipeline.demo.cli import DemoConfig  # noqa: E402
+from claw_pipeline.demo.pipeline import Pipeline  # noqa: E402
 
 
 def replay(stages: list[tuple[str, float, tuple[str, ...]]], jobs: int) -> float:

@@ -22,8 +22,8 @@ from lerobot_claw import LatentActionModel, UViT
 from lerobot_claw.fdm import DeterministicFDM
 from lerobot_claw.vae_lam import VariationalLAM
 from lerobot_claw.vq import QuantizedLAM, VectorQuantizer
-from lerobot_policy_claw.configuration_claw import ClawConfig, ClawConfigError
-from lerobot_policy_claw.modeling_claw import ClawPolicy
+from lerobot_policy_claw.claw.configuration_claw import ClawConfig, ClawConfigError
+from lerobot_policy_claw.claw.modeling_claw import ClawPolicy
 
 CAMERA = "observation.images.front"
 FEATURES = {CAMERA: PolicyFeature(type=FeatureType.VISUAL, shape=(3, 32, 32))}

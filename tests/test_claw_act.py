@@ -15,7 +15,6 @@ import subprocess
 import sys
 from pathlib import Path
 
-import lerobot_policy_claw  # noqa: F401  (registers the types, as the CLIs do)
 import numpy as np
 import pytest
 import torch
@@ -26,11 +25,12 @@ from lerobot.datasets.lerobot_dataset import LeRobotDataset, LeRobotDatasetMetad
 from lerobot.policies.act.configuration_act import ACTConfig
 from lerobot.policies.act.modeling_act import ACTPolicy
 from lerobot.policies.factory import get_policy_class, make_policy, make_pre_post_processors
-from lerobot_policy_claw.configuration_claw_act import ClawActConfig
-from lerobot_policy_claw.modeling_claw_act import CheckpointMismatchError, ClawActPolicy
 from safetensors.torch import load_file
-
 from tiny_policies import TINY_ACT_FLAGS, TINY_ACT_KW
+
+import lerobot_policy_claw  # noqa: F401  (registers the types, as the CLIs do)
+from lerobot_policy_claw.claw_act.configuration_claw_act import ClawActConfig
+from lerobot_policy_claw.claw_act.modeling_claw_act import CheckpointMismatchError, ClawActPolicy
 
 CAMERA = "observation.images.front"
 TINY_ACT = TINY_ACT_FLAGS
@@ -154,7 +154,7 @@ def test_registration_and_stage_defaults():
     assert get_policy_class("claw_act") is ClawActPolicy
     assert ClawActPolicy.name == "claw_act" and ClawActPolicy.config_class is ClawActConfig
     assert PreTrainedConfig.get_choice_class("claw_act") is ClawActConfig
-    from lerobot_policy_claw.processor_claw_act import make_claw_act_pre_post_processors  # noqa: F401
+    from lerobot_policy_claw.claw_act.processor_claw_act import make_claw_act_pre_post_processors  # noqa: F401
 
     cfg = ClawActConfig()
     assert cfg.pretrained_backbone_weights == "ResNet18_Weights.IMAGENET1K_V1"  # users keep ImageNet
@@ -454,8 +454,9 @@ def save_plain_act(path: Path) -> Path:
 
 def save_claw_like(path: Path) -> Path:
     """A `claw`-typed checkpoint folder (config.json of the real ClawConfig, arbitrary weights)."""
-    from lerobot_policy_claw.configuration_claw import ClawConfig
     from safetensors.torch import save_file
+
+    from lerobot_policy_claw.claw.configuration_claw import ClawConfig
 
     path.mkdir(parents=True)
     ClawConfig(device="cpu")._save_pretrained(path)
@@ -538,7 +539,7 @@ def test_lerobot_train_policy_path_of_another_type_with_stage_gets_the_claw_act_
 
 def test_start_up_check_leaves_other_command_lines_to_lerobot(tmp_path, capsys):
     """The check fires only for a lerobot CLI, a non-claw_act checkpoint and a claw_act-only flag."""
-    from lerobot_policy_claw.cli_checks import check_policy_path_overrides
+    from lerobot_policy_claw.claw_act.cli_checks import check_policy_path_overrides
 
     act_dir = save_plain_act(tmp_path / "plain_act")
     claw_act_dir = tmp_path / "claw_act"

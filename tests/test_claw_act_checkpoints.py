@@ -1,4 +1,4 @@
-"""`claw_act`'s checkpoint table (docs/claw_act.md, "Checkpoint checks"), through the real `lerobot-train`.
+"""`claw_act`'s checkpoint table (docs/reference/claw_act.md, "Checkpoint checks"), through the real `lerobot-train`.
 
 The cells test_claw_act.py does not cover: a pretrain checkpoint given to `scratch`, a finetune
 checkpoint given to `pretrain` / `scratch`, `--resume=true` of a finetune run (every tensor kept, the
@@ -17,7 +17,6 @@ import re
 import shutil
 from pathlib import Path
 
-import lerobot_policy_claw  # noqa: F401  (registers the types, as the CLIs do)
 import numpy as np
 import pytest
 import torch
@@ -25,9 +24,11 @@ from conftest import run_cli
 from lerobot.configs.policies import PreTrainedConfig
 from lerobot.datasets.lerobot_dataset import LeRobotDataset, LeRobotDatasetMetadata
 from lerobot.policies.factory import make_policy
-from lerobot_policy_claw.modeling_claw_act import ACTION_SPECIFIC_PREFIXES, CheckpointMismatchError
 from safetensors.torch import load_file
-from test_claw_act import CAMERA, RUN, TINY_ACT, checkpoint, make_latent_dataset, train
+from test_claw_act import CAMERA, TINY_ACT, checkpoint, make_latent_dataset, train
+
+import lerobot_policy_claw  # noqa: F401  (registers the types, as the CLIs do)
+from lerobot_policy_claw.claw_act.modeling_claw_act import ACTION_SPECIFIC_PREFIXES, CheckpointMismatchError
 
 ACTION_SPECIFIC_KEYS = [
     "model.action_head.bias",
@@ -237,7 +238,7 @@ TABLE = {
 def test_checkpoint_table_cells_through_make_policy(
     pretrain_ckpt, finetune_out, latent_data, block_world_with_actions, tmp_path
 ):
-    from lerobot_policy_claw.modeling_claw_act import ClawActPolicy
+    from lerobot_policy_claw.claw_act.modeling_claw_act import ClawActPolicy
 
     # A scratch checkpoint without a training run: a fresh scratch policy saved as LeRobot saves one.
     robot_meta = LeRobotDatasetMetadata(*block_world_with_actions)

@@ -1,4 +1,4 @@
-"""`claw_act --policy.backbone_layer`: a finer image feature map than ACT's layer4 (docs/claw_act.md).
+"""`claw_act --policy.backbone_layer`: a finer image feature map than ACT's layer4 (docs/reference/claw_act.md).
 
 In-process only (no lerobot-train): the default keeps ACT's network tensor for tensor, an earlier cut
 gives the finer map, trains, round-trips through save/load, and a fine-tune from a cut pretrain
@@ -7,16 +7,16 @@ checkpoint keeps the cut backbone.
 
 from __future__ import annotations
 
-import lerobot_policy_claw  # noqa: F401  (registers the types, as the CLIs do)
 import pytest
 import torch
 from lerobot.configs.types import FeatureType, PolicyFeature
 from lerobot.policies.act.configuration_act import ACTConfig
 from lerobot.policies.act.modeling_act import ACTPolicy
-from lerobot_policy_claw.configuration_claw_act import ClawActConfig
-from lerobot_policy_claw.modeling_claw_act import ClawActPolicy
-
 from tiny_policies import TINY_ACT_KW
+
+import lerobot_policy_claw  # noqa: F401  (registers the types, as the CLIs do)
+from lerobot_policy_claw.claw_act.configuration_claw_act import ClawActConfig
+from lerobot_policy_claw.claw_act.modeling_claw_act import ClawActPolicy
 
 CAMERA = "observation.images.front"
 
@@ -142,7 +142,8 @@ def test_oracle_pretrain_regresses_true_actions_and_finetunes_like_latent(tmp_pa
     import numpy as np
     from lerobot.configs.policies import PreTrainedConfig
     from lerobot.configs.types import NormalizationMode
-    from lerobot_policy_claw.modeling_claw_act import SphereLinear
+
+    from lerobot_policy_claw.claw_act.modeling_claw_act import SphereLinear
 
     stats = {"action": {"mean": np.full(4, 0.5), "std": np.full(4, 2.0)}}  # far from unit norm
     inputs, outputs = features(state=False)

@@ -13,10 +13,11 @@ import pytest
 import torch
 from lerobot.configs.default import DatasetConfig
 from lerobot.configs.policies import PreTrainedConfig
-from lerobot_policy_claw.action_probe import PROBE_KEYS, pair_starts, pair_targets
-from lerobot_policy_claw.diagnostics import LATENT_METERS, SAMPLING_METERS
-from lerobot_policy_claw.scripts.claw_diagnose import DiagnoseConfig, diagnose
 from test_claw_train_cli import claw_cli, trained_run
+
+from lerobot_policy_claw.claw.diagnostics import LATENT_METERS, SAMPLING_METERS
+from lerobot_policy_claw.diagnose.action_probe import PROBE_KEYS, pair_starts, pair_targets
+from lerobot_policy_claw.diagnose.cli import DiagnoseConfig, diagnose
 
 pytestmark = pytest.mark.slow
 
@@ -118,10 +119,11 @@ def test_claw_diagnose_fresh_zonly_decoder_on_action_free_play(tmp_path_factory,
 def test_zonly_decoder_needs_a_diffusion_world_model(objective):
     """LAPO and AdaWorld stage 1 predict in one shot: the meter says so instead of training a decoder."""
     from lerobot.configs.types import FeatureType, PolicyFeature
-    from lerobot_policy_claw.configuration_claw import ClawConfig
-    from lerobot_policy_claw.modeling_claw import ClawPolicy
-    from lerobot_policy_claw.zonly_probe import zonly_decoder_probe
     from tiny_policies import TINY_CLAW_KW
+
+    from lerobot_policy_claw.claw.configuration_claw import ClawConfig
+    from lerobot_policy_claw.claw.modeling_claw import ClawPolicy
+    from lerobot_policy_claw.diagnose.zonly_probe import zonly_decoder_probe
 
     features = {"observation.images.front": PolicyFeature(FeatureType.VISUAL, (3, 16, 16))}
     policy = ClawPolicy(ClawConfig(**TINY_CLAW_KW, objective=objective, image_size=16, device="cpu",
@@ -190,7 +192,7 @@ def test_claw_diagnose_action_probe_on_a_dataset_with_actions(tmp_path_factory, 
 def test_both_probe_meters_decode_the_pairs_once(tmp_path_factory, block_world_with_actions, monkeypatch):
     """With the action probe and the z-only decoder on, each episode is decoded once, and both meters give
     what they give when each reads the pairs itself."""
-    from lerobot_policy_claw import action_probe as probe_module
+    from lerobot_policy_claw.diagnose import action_probe as probe_module
 
     repo_id, root = block_world_with_actions
     model_dir = _small_probe_run(tmp_path_factory, block_world_with_actions)
@@ -216,7 +218,7 @@ def test_both_probe_meters_decode_the_pairs_once(tmp_path_factory, block_world_w
         assert both[key] == probe_only[key], key
     # The z-only decoder reading the pairs itself (the action probe off: a dataset without `action`).
     monkeypatch.setattr(probe_module, "ACTION", "no_such_column")
-    monkeypatch.setattr("lerobot_policy_claw.scripts.claw_diagnose.ACTION", "no_such_column")
+    monkeypatch.setattr("lerobot_policy_claw.diagnose.cli.ACTION", "no_such_column")
     alone, decoded = run(zonly_decoder_steps=2)
     assert sorted(decoded) == [0, 1, 2, 3] and "action_probe_note" in alone
     figures = ("leak_psnr", "loss_gain", "own_leak_psnr", "own_loss_gain", "n_train_pairs", "n_test_pairs")
@@ -227,9 +229,10 @@ def test_both_probe_meters_decode_the_pairs_once(tmp_path_factory, block_world_w
 def test_bare_saved_policy_gets_fresh_processors(tmp_path, block_world_with_actions):
     """A `save_pretrained` folder without processor files is measured with fresh claw processors."""
     from lerobot.configs.types import FeatureType, PolicyFeature
-    from lerobot_policy_claw.configuration_claw import ClawConfig
-    from lerobot_policy_claw.modeling_claw import ClawPolicy
     from tiny_policies import TINY_CLAW_KW
+
+    from lerobot_policy_claw.claw.configuration_claw import ClawConfig
+    from lerobot_policy_claw.claw.modeling_claw import ClawPolicy
 
     repo_id, root = block_world_with_actions
     torch.manual_seed(0)

@@ -6,7 +6,6 @@ from __future__ import annotations
 import math
 import shutil
 
-import lerobot_policy_claw  # noqa: F401  (registers the types, as the CLIs do)
 import pytest
 import torch
 from lerobot.configs.policies import PreTrainedConfig
@@ -20,13 +19,14 @@ from lerobot.policies.factory import (
     make_pre_post_processors,
 )
 from lerobot.processor import ProcessorStepRegistry
-from lerobot_policy_claw.configuration_claw import ClawConfig, ClawConfigError
-from lerobot_policy_claw.diagnostics import LATENT_METERS, SAMPLING_METERS
-from lerobot_policy_claw.modeling_claw import ClawPolicy
-from lerobot_policy_claw.processor_claw import ClawResizeImagesProcessorStep, resize_frames
 from tiny_policies import TINY_CLAW_KW
 
+import lerobot_policy_claw  # noqa: F401  (registers the types, as the CLIs do)
 from lerobot_claw import adversarial_weight
+from lerobot_policy_claw.claw.configuration_claw import ClawConfig, ClawConfigError
+from lerobot_policy_claw.claw.diagnostics import LATENT_METERS, SAMPLING_METERS
+from lerobot_policy_claw.claw.modeling_claw import ClawPolicy
+from lerobot_policy_claw.claw.processor_claw import ClawResizeImagesProcessorStep, resize_frames
 
 CAM = "observation.images.front"
 # Smaller than the small preset still, so each test runs in well under a second of model time.
@@ -122,12 +122,11 @@ def test_bad_numbers_fail_when_the_config_is_built(overrides, message):
 
 
 def test_option_names_match_the_model_code():
-    from lerobot_policy_claw import configuration_claw
-
     from lerobot_claw.claw import LOSS_WEIGHTINGS, PREDICTIONS, TARGETS
     from lerobot_claw.lam import LAM_TOKENS, LATENT_NORMS
     from lerobot_claw.transformer import INIT_SCHEMES
     from lerobot_claw.uvit import ACTION_CONDITIONING
+    from lerobot_policy_claw.claw import configuration_claw
 
     assert configuration_claw.INIT_SCHEMES == INIT_SCHEMES
     assert configuration_claw.LAM_TOKENS == LAM_TOKENS
@@ -343,10 +342,10 @@ def test_resize_step_clips_frames_and_features():
 def test_policy_sampler_flag_reaches_the_sampler(tmp_path, monkeypatch):
     """`--policy.sampler` on a saved checkpoint (what claw-diagnose parses; lerobot-train likewise) picks the solver."""
     import draccus
-    from lerobot_policy_claw import configuration_claw
 
     from lerobot_claw import SAMPLERS
     from lerobot_claw import claw as claw_module
+    from lerobot_policy_claw.claw import configuration_claw
 
     cfg = tiny_config()
     assert cfg.sampler == "euler" and configuration_claw.SAMPLERS == SAMPLERS

@@ -5,12 +5,13 @@ from __future__ import annotations
 
 import pytest
 import torch
-from lerobot_policy_claw.diagnostics import (
+
+from lerobot_policy_claw.claw.diagnostics import (
     LATENT_METERS,
     SAMPLING_METERS,
     latent_spread,
+    meter_summary,
     per_sample_psnrs,
-    summarise,
 )
 
 
@@ -46,7 +47,7 @@ def clips(b: int = 4) -> torch.Tensor:
 
 def test_controllable_model_has_high_delta_psnr_and_no_leakage():
     c = clips()
-    m = summarise(per_sample_psnrs(StandInModel(c, leaky=False), c, num_steps=1))
+    m = meter_summary(per_sample_psnrs(StandInModel(c, leaky=False), c, num_steps=1))
     assert set(m) == {*SAMPLING_METERS, *LATENT_METERS}
     assert m["psnr_rollout"] > 100  # exact future
     assert m["psnr_random"] == pytest.approx(m["psnr_copy_first"])  # random latents: no control
@@ -60,7 +61,7 @@ def test_controllable_model_has_high_delta_psnr_and_no_leakage():
 
 def test_leaky_model_shows_positive_leakage():
     c = clips()
-    m = summarise(per_sample_psnrs(StandInModel(c, leaky=True), c, num_steps=1))
+    m = meter_summary(per_sample_psnrs(StandInModel(c, leaky=True), c, num_steps=1))
     assert m["psnr_zonly"] > 100  # z alone reproduces this clip's frames
     assert m["psnr_zonly_shuffled"] < 20  # another clip's z reproduces another clip's frames
     assert m["leakage_psnr"] > 80

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import cli, kill_when, run_cli
+from conftest import kill_when, run_cli
 from ssv2_fixtures import (
     clip_frames,
     expected_class,
@@ -236,8 +236,8 @@ def test_shards_then_a_killed_and_rerun_merge_equal_the_single_machine_run(
 def test_the_merge_refuses_a_duplicated_shard_and_a_shard_with_other_settings(
     ssv2_input, ssv2_shards, tmp_path
 ):
-    from claw_dataset_tools.conversion import ConversionError
-    from claw_dataset_tools.convert_ssv2 import ConvertSSv2Config, convert_ssv2
+    from claw_dataset_tools.convert.ssv2_cli import ConvertSSv2Config, convert_ssv2
+    from claw_dataset_tools.convert.work import ConversionError
 
     shard_0, shard_1 = ssv2_shards / "shard_0", ssv2_shards / "shard_1"
     merged = tmp_path / "merged"
@@ -258,8 +258,8 @@ def test_the_merge_refuses_a_duplicated_shard_and_a_shard_with_other_settings(
 
 
 def test_an_unfinished_run_refuses_other_settings_and_changed_clips(tmp_path):
-    from claw_dataset_tools.conversion import ConversionError
-    from claw_dataset_tools.convert_ssv2 import ConvertSSv2Config, convert_ssv2
+    from claw_dataset_tools.convert.ssv2_cli import ConvertSSv2Config, convert_ssv2
+    from claw_dataset_tools.convert.work import ConversionError
 
     videos, labels = make_ssv2(tmp_path / "input", train_ids=[1, 2, 3, 4, 5])
     root, work = tmp_path / "ds", tmp_path / "ds.parts"
@@ -342,8 +342,8 @@ def test_a_clip_rewritten_in_place_before_the_resume_is_converted_again(tmp_path
 
 
 def test_unknown_json_shape_is_a_clear_error_naming_the_file(tmp_path):
-    from claw_dataset_tools.conversion import ConversionError
-    from claw_dataset_tools.convert_ssv2 import ConvertSSv2Config, convert_ssv2
+    from claw_dataset_tools.convert.ssv2_cli import ConvertSSv2Config, convert_ssv2
+    from claw_dataset_tools.convert.work import ConversionError
 
     videos, labels = make_ssv2(tmp_path, train_ids=[1])
     train = labels / "something-something-v2-train.json"
@@ -415,7 +415,7 @@ def test_test_split_resize_crop_and_bracketed_class_keys(tmp_path):
     assert [e["task"] for e in episodes] == ["unlabeled", "unlabeled"]
     assert {int(it["ssv2.class_index"]) for e in episodes for it in e["items"]} == {-1}
     # Bracketed labels.json keys resolve too (the real download drops the brackets, both work).
-    from claw_dataset_tools.ssv2_labels import build_ssv2_items
+    from claw_dataset_tools.convert.ssv2_labels import build_ssv2_items
 
     items, extra = build_ssv2_items(videos, labels, "train")
     assert [it.columns["ssv2.class_index"] for it in items if it.skip_reason is None] == [expected_class(1)]

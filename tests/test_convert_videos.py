@@ -45,7 +45,7 @@ def play_folder(tmp_path_factory) -> tuple[Path, Path]:
         os.urandom(3000)
     )  # sorts first: the size probe must skip it
     (videos / "human" / "notes.md").write_text("not a video")
-    # Bad inputs, each a reported skip (docs/convert-videos.md "Bad input"):
+    # Bad inputs, each a reported skip (docs/reference/claw-convert-videos.md "Bad input (tested)"):
     (videos / "human" / "empty.mp4").write_bytes(b"")  # empty_file
     whole = write_video(root / "tmp" / "t.webm", clip_frames(7, 30)).read_bytes()
     (videos / "robot" / "t.webm").write_bytes(whole[: len(whole) // 2])  # truncated
@@ -169,8 +169,8 @@ def test_bad_flags_are_clear_errors(play_folder, tmp_path):
     empty_folder = tmp_path / "empty_folder"
     (empty_folder / "sub").mkdir(parents=True)
     (empty_folder / "sub" / "notes.md").write_text("not a video")
-    from claw_dataset_tools.conversion import ConversionError
-    from claw_dataset_tools.convert_videos import ConvertVideosConfig, convert_videos
+    from claw_dataset_tools.convert.videos_cli import ConvertVideosConfig, convert_videos
+    from claw_dataset_tools.convert.work import ConversionError
 
     cases = [
         (dict(metadata_file=bad_meta), "meta.json: unknown JSON shape"),
@@ -205,7 +205,7 @@ def test_bad_flags_are_clear_errors(play_folder, tmp_path):
 
 
 def test_max_clip_mb_skips_a_video_too_large_to_hold_in_memory(tmp_path):
-    from claw_dataset_tools.convert_videos import ConvertVideosConfig, convert_videos
+    from claw_dataset_tools.convert.videos_cli import ConvertVideosConfig, convert_videos
 
     videos = tmp_path / "videos"
     long = write_video(videos / "long.mp4", clip_frames(1, 120), codec="libx264")  # 120 x 48x64x3 = 1.05 MiB

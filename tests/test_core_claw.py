@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 import torch
 import torch.nn.functional as F
-from claw_dataset_tools.synthetic import render_block_world
 
-from lerobot_claw import CLAW, VPSDE, LatentActionModel, UViT, build_claw, grad_reverse
+from claw_dataset_tools.synthetic import render_block_world
+from lerobot_claw import CLAW, VPSDE, LatentActionModel, UViT, build_claw
 
 
 def tiny_claw(image_size: int = 8, dim: int = 32, max_actions: int = 4) -> CLAW:

@@ -1,4 +1,4 @@
-"""The CPU-recipe options of lerobot_claw (docs/model.md, "Latents that carry the action"): each one
+"""The CPU-recipe options of lerobot_claw (docs/reference/model.md, "The CPU recipe's options"): each one
 does what its docstring says, and its default is the paper's behaviour."""
 
 from __future__ import annotations

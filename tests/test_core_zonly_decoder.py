@@ -7,7 +7,15 @@ import pytest
 import torch
 import torch.nn.functional as F
 
-from lerobot_claw import CLAW, VPSDE, LatentActionModel, UViT, other_pair_index, score_zonly_decoder, train_zonly_decoder
+from lerobot_claw import (
+    CLAW,
+    VPSDE,
+    LatentActionModel,
+    UViT,
+    other_pair_index,
+    score_zonly_decoder,
+    train_zonly_decoder,
+)
 
 
 def fresh_claw(seed: int) -> CLAW:

@@ -7,10 +7,10 @@ import math
 import re
 
 import pytest
-
-from claw_pipeline.presets import TASKS, get_preset
-from claw_pipeline.rrd import read_rrd
 from conftest import run_cli
+
+from claw_pipeline.common.rrd import read_rrd
+from claw_pipeline.demo.presets import TASKS, get_preset
 
 
 @pytest.fixture(scope="module")
@@ -57,7 +57,7 @@ def test_quick_demo_writes_a_full_report(quick_run):
     assert probe["n_test_episodes"] == 1 and probe["n_train_episodes"] == get_preset("quick").probe_play_episodes - 1
     assert "### Action probe" in md and "pixel_anchor R²" in md and "leakage_probe" in md
     assert all(st["status"] == "ran" and st["wall_s"] > 0 for st in report["stages"])
-    assert len(report["stages"]) == 35  # the play recorded once, with its actions (docs/walkthrough.md)
+    assert len(report["stages"]) == 35  # the play recorded once, with its actions (docs/reference/claw-demo.md)
     for path in report["paths"].values():
         assert (out / path).exists() or __import__("pathlib").Path(path).exists(), path
     assert "# claw-demo report" in proc.stdout  # printed at the end too

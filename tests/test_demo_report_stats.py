@@ -1,5 +1,6 @@
-"""claw-demo's statistics against Scratch: Welch's t-test and the permutation test, on inputs whose
-answers can be checked by hand, and their place in report.json / report.md."""
+"""claw-demo's statistics against Scratch: Welch's t-test and the permutation test (SciPy, through
+claw_pipeline.common.stats), on inputs whose answers can be checked by hand, and their place in
+report.json / report.md."""
 
 from __future__ import annotations
 
@@ -9,16 +10,12 @@ from pathlib import Path
 
 import pytest
 
-from claw_pipeline.presets import TASKS
-from claw_pipeline.report import (
-    betainc,
+from claw_pipeline.common.stats import permutation_test, score_summary, welch_t_test
+from claw_pipeline.demo.presets import TASKS
+from claw_pipeline.demo.report import (
     build_report,
     compare_to_scratch,
-    permutation_test,
     render_markdown,
-    student_t_two_sided_p,
-    summarise,
-    welch_t_test,
 )
 
 
@@ -47,9 +44,6 @@ def test_welch_matches_the_hand_computation():
     w = welch_t_test([1.0, 2.0, 3.0, 4.0], [2.0, 4.0, 6.0, 8.0])
     assert w["t"] == pytest.approx(-math.sqrt(3)) and w["df"] == pytest.approx(75 / 17)
     assert w["p"] == pytest.approx(0.15158050484530, rel=1e-9)  # scipy.stats.ttest_ind(equal_var=False)
-    # One degree of freedom is the Cauchy distribution: P(|T| >= t) = 1 - 2 atan(t) / pi.
-    assert student_t_two_sided_p(1.5, 1.0) == pytest.approx(1 - 2 * math.atan(1.5) / math.pi, rel=1e-10)
-    assert betainc(2.0, 3.0, 0.4) == pytest.approx(0.5248, rel=1e-10)  # I_0.4(2, 3) = 1 - 0.6^4 - 4*0.4*0.6^3
 
 
 def test_clearly_separated_samples_give_small_p():
@@ -101,4 +95,4 @@ def test_report_has_p_values_per_trial_scores_and_the_layout(tmp_path):
     assert "Oracle (pretrained on the play's true actions) | +0.75; Welch p" in md
     table = md.split("## Table 3")[1].split("###")[0]
     assert table.count("(SEM") == 9  # three rows x three tasks
-    assert compare_to_scratch({"claw_act": {"push_duck": summarise([1.0, 0.0])}}) == {}
+    assert compare_to_scratch({"claw_act": {"push_duck": score_summary([1.0, 0.0])}}) == {}

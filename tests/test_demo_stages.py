@@ -10,10 +10,12 @@ from pathlib import Path
 
 import pytest
 
-from claw_pipeline.demo import DemoConfig, Pipeline
-from claw_pipeline.presets import TASKS, get_preset
-from claw_pipeline.report import build_report, read_progress_scores, render_markdown, summarise
-from claw_pipeline.stages import Stage, StageFailed, StageRunner
+from claw_pipeline.common.stages import Stage, StageFailed, StageRunner
+from claw_pipeline.common.stats import score_summary
+from claw_pipeline.demo.cli import DemoConfig
+from claw_pipeline.demo.pipeline import Pipeline
+from claw_pipeline.demo.presets import TASKS, get_preset
+from claw_pipeline.demo.report import build_report, read_progress_scores, render_markdown
 
 
 def _writer(path: Path, text: str, fail: bool = False) -> list[str]:
@@ -118,7 +120,7 @@ def test_report_table_has_means_spread_and_trials(tmp_path):
 def test_read_progress_scores_names_the_missing_file(tmp_path):
     with pytest.raises(FileNotFoundError, match="eval_info.json"):
         read_progress_scores(tmp_path / "nope" / "eval_info.json")
-    assert summarise([2.0])["std"] == 0.0 and math.isfinite(summarise([2.0])["sem"])
+    assert score_summary([2.0])["std"] == 0.0 and math.isfinite(score_summary([2.0])["sem"])
 
 
 def test_presets_and_pipeline_commands(tmp_path):

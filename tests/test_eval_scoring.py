@@ -7,7 +7,7 @@ machinery `lerobot-eval` uses (`make_env` for `--env.type=claw_ur5`, its env pro
 `eval_policy_all` → `rollout`, two episodes in one vector env). The episode length is set so that
 one seed ends early (every stage reached) and the other runs to the limit with part of the stages:
 its per-episode sum must stop at the limit, and the early one's must not count the steps its
-sub-env is still stepped while the other runs (docs/sim.md: rewards are masked after `done`). The
+sub-env is still stepped while the other runs (docs/reference/sim.md: rewards are masked after `done`). The
 replay plays each seed's *whole* successful sequence, so a limit that did not reach the env (the
 slow seed would then finish) shows as a wrong score. The claw-demo report then reads the same
 `eval_info.json` (`read_progress_scores`): it must give these sums, not `max_rewards` or `successes`
@@ -19,12 +19,13 @@ from __future__ import annotations
 import json
 
 import gymnasium as gym
-import lerobot_policy_claw  # noqa: F401  (registers claw_ur5, as the CLIs do)
 import numpy as np
 import pytest
 import torch
 from lerobot.policies.act.configuration_act import ACTConfig
 from lerobot.policies.pretrained import PreTrainedPolicy
+
+import lerobot_policy_claw  # noqa: F401  (registers claw_ur5, as the CLIs do)
 
 SEEDS = (1000, 1001)  # lerobot-eval's default --seed, and the next: two episodes of one batch
 
@@ -86,10 +87,11 @@ class ReplayPolicy(PreTrainedPolicy):
 @pytest.mark.slow
 @pytest.mark.parametrize("task", ["push_duck", "push_and_cover_duck"])
 def test_lerobot_eval_scores_what_gym_make_scores(task, tmp_path):
-    from claw_sim.env_config import ClawUR5EnvConfig
-    from claw_sim.tasks import TASKS
     from lerobot.envs.factory import make_env, make_env_pre_post_processors
     from lerobot.scripts.lerobot_eval import eval_policy_all
+
+    from claw_sim.env_config import ClawUR5EnvConfig
+    from claw_sim.tasks import TASKS
 
     full = [teleop_trace(task, seed, TASKS[task].max_episode_steps) for seed in SEEDS]
     assert all(t["success"] for t in full), "the teleoperator solves both seeds at the task's own limit"
@@ -126,8 +128,9 @@ def test_lerobot_eval_scores_what_gym_make_scores(task, tmp_path):
     assert overall["pc_success"] == 100.0 * sum(metrics["successes"]) / 2 == 50.0  # one of the two finished
 
     # The report's reading of lerobot-eval's eval_info.json (written as lerobot-eval writes it).
-    from claw_pipeline.report import read_progress_scores, summarise
+    from claw_pipeline.common.stats import score_summary
+    from claw_pipeline.demo.report import read_progress_scores
 
     (tmp_path / "eval_info.json").write_text(json.dumps(info, indent=2))
     scores = read_progress_scores(tmp_path / "eval_info.json")
-    assert scores == expected and summarise(scores)["mean"] == overall["avg_sum_reward"], (scores, metrics)
+    assert scores == expected and score_summary(scores)["mean"] == overall["avg_sum_reward"], (scores, metrics)

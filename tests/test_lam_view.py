@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import pytest
 import torch
-from lerobot_policy_claw.configuration_claw import ClawConfigError
 from test_claw_policy import CAM, clip_batch, tiny_config
 
 from lerobot_claw import CLAW, VPSDE, LatentActionModel, UViT
 from lerobot_claw.lam_view import shift_clips
+from lerobot_policy_claw.claw.configuration_claw import ClawConfigError
 
 
 def _hot_pixel_clips(b: int, t: int, size: int = 12) -> tuple[torch.Tensor, torch.Tensor]:
@@ -94,7 +94,7 @@ def test_training_loss_shifts_the_lams_view_only(monkeypatch):
 
 
 def test_policy_switches_the_shift_on_at_its_start_step(monkeypatch):
-    policy_cls = __import__("lerobot_policy_claw.modeling_claw", fromlist=["ClawPolicy"]).ClawPolicy
+    policy_cls = __import__("lerobot_policy_claw.claw.modeling_claw", fromlist=["ClawPolicy"]).ClawPolicy
     policy = policy_cls(tiny_config(lam_shift=2, lam_shift_start_step=3))
     calls: list[dict] = []
     real = policy.model.training_loss

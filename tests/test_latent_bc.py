@@ -10,12 +10,12 @@ from types import SimpleNamespace
 
 import pytest
 import torch
-from lerobot.configs.types import FeatureType, PolicyFeature
-
 from conftest import run_cli
-from lerobot_policy_claw.configuration_claw_latent_bc import ClawLatentBCConfig
-from lerobot_policy_claw.modeling_claw_latent_bc import ClawLatentBCPolicy
+from lerobot.configs.types import FeatureType, PolicyFeature
 from test_claw_act import CAMERA, checkpoint, load_with_processors, make_latent_dataset, observation
+
+from lerobot_policy_claw.claw_latent_bc.configuration_claw_latent_bc import ClawLatentBCConfig
+from lerobot_policy_claw.claw_latent_bc.modeling_claw_latent_bc import ClawLatentBCPolicy
 
 LOG_LINE = re.compile(r"step:(\d+) .*?\bloss:([0-9.]+)")
 

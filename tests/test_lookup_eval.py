@@ -8,20 +8,21 @@ import json
 import numpy as np
 import pytest
 import torch
+from conftest import run_cli
 from lerobot.configs.types import FeatureType, PolicyFeature
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
-
-from claw_pipeline.lookup_eval import lookup_actor
-from claw_pipeline.lookup_tasks import make_task_env, play_episode
-from claw_pipeline.plan import LookupDatasetConfig
-from claw_pipeline.plan_lookup import build_lookup
-from conftest import run_cli
-from lerobot_policy_claw.configuration_claw import ClawConfig
-from lerobot_policy_claw.configuration_claw_latent_bc import ClawLatentBCConfig
-from lerobot_policy_claw.modeling_claw import ClawPolicy
-from lerobot_policy_claw.modeling_claw_latent_bc import ClawLatentBCPolicy
-from lerobot_policy_claw.processor_claw_latent_bc import make_claw_latent_bc_pre_post_processors
 from tiny_policies import TINY_CLAW_KW
+
+from claw_pipeline.common.lookup import LookupDatasetConfig, build_lookup
+from claw_pipeline.lookup_eval.cli import lookup_actor
+from claw_sim.benchmarks.lookup_tasks import make_task_env, play_episode
+from lerobot_policy_claw.claw.configuration_claw import ClawConfig
+from lerobot_policy_claw.claw.modeling_claw import ClawPolicy
+from lerobot_policy_claw.claw_latent_bc.configuration_claw_latent_bc import ClawLatentBCConfig
+from lerobot_policy_claw.claw_latent_bc.modeling_claw_latent_bc import ClawLatentBCPolicy
+from lerobot_policy_claw.claw_latent_bc.processor_claw_latent_bc import (
+    make_claw_latent_bc_pre_post_processors,
+)
 
 CAMERA = "observation.images.front"
 FRAMES = {CAMERA: PolicyFeature(FeatureType.VISUAL, (3, 64, 64))}
@@ -66,7 +67,7 @@ def test_a_lookup_latent_returns_its_own_true_action(lookup_set, checkpoints):
         got = act(np.zeros((64, 64, 3), np.uint8), None)
         assert got.shape == (1, 1) and int(got[0, 0]) == int(truth[k]), (k, got, truth[k])
         # A latent a little off the entry still finds it (the nearest neighbour).
-        near = lookup_actor(lambda frame, z=z: z + 1e-3 * float(dist[k].min()) * torch.randn_like(z), table)
+        near = lookup_actor(lambda frame, z=z: z + 1e-3 * float(dist[k].min()) * torch.randn_like(z), table)  # noqa: B023  (called within this iteration)
         assert int(near(None, None)[0, 0]) == int(truth[k])
 
 
@@ -107,7 +108,7 @@ def test_cli_refuses_a_lam_other_than_the_one_that_labelled_the_policy(lookup_se
     (data / "meta" / "claw_relabel.json").write_text(json.dumps({"lam": {"sha256": "0" * 64, "path": "/elsewhere"}}))
     refused = run_cli([*args, f"--output_dir={tmp_path / 'a'}"], check=False)
     assert refused.returncode == 2 and "was trained on latents of another LAM (/elsewhere" in refused.stderr
-    from claw_dataset_tools.lam_checkpoint import checkpoint_identity
+    from claw_dataset_tools.relabel.lam import checkpoint_identity
 
     (data / "meta" / "claw_relabel.json").write_text(json.dumps({"lam": checkpoint_identity(str(lam))}))
     run_cli([*args, f"--output_dir={tmp_path / 'b'}"])

@@ -7,11 +7,17 @@ import math
 import re
 
 import pytest
-
-from claw_pipeline.paper_presets import EVAL_SEED, TABLE7_BASELINE_ROWS, TABLE7_PAPER_ROWS, TABLE7_ROWS, get_table7_preset
-from claw_pipeline.paper_tables import PAPER_TABLE7
-from claw_pipeline.paper_stages import CKPT
 from conftest import run_cli
+
+from claw_pipeline.common.checks import CKPT
+from claw_pipeline.paper_eval.table7.presets import (
+    EVAL_SEED,
+    TABLE7_BASELINE_ROWS,
+    TABLE7_PAPER_ROWS,
+    TABLE7_ROWS,
+    get_table7_preset,
+)
+from claw_pipeline.paper_eval.table7.report import PAPER_TABLE7
 
 ENV = "procgen_jumper"
 SEEDS = get_table7_preset("quick").seeds

@@ -7,10 +7,10 @@ import math
 import re
 
 import pytest
-
-from claw_pipeline.paper_presets_table1 import EVAL_SEED, TABLE1_LAM_ROWS, TABLE1_ROWS, get_table1_preset
-from claw_pipeline.paper_report_table1 import PAPER_TABLE1
 from conftest import run_cli
+
+from claw_pipeline.paper_eval.table1.presets import EVAL_SEED, TABLE1_LAM_ROWS, TABLE1_ROWS, get_table1_preset
+from claw_pipeline.paper_eval.table1.report import PAPER_TABLE1
 
 TASK = "greedy_wood"
 COLUMNS = ("greedy_wood", "greedy_wood_mean")

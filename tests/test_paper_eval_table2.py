@@ -6,11 +6,11 @@ import json
 import re
 
 import pytest
-
-from claw_pipeline.paper_presets_table2 import PLAN_SEED, TABLE2_ROWS, get_table2_preset
-from claw_pipeline.paper_tables2 import PAPER_TABLE2, ROWS
-from claw_pipeline.plan_latents import SPACES
 from conftest import run_cli
+
+from claw_pipeline.common.latent_spaces import SPACES
+from claw_pipeline.paper_eval.table2.presets import PLAN_SEED, TABLE2_ROWS, get_table2_preset
+from claw_pipeline.paper_eval.table2.report import PAPER_TABLE2, ROWS
 
 ENV = "procgen_jumper"
 PROBLEMS = get_table2_preset("quick").problems

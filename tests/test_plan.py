@@ -12,7 +12,9 @@ import torch
 import torch.nn.functional as F
 from conftest import run_cli
 
-from claw_pipeline import planning
+from claw_pipeline.common.lookup import LookupTable
+from claw_pipeline.common.stats import success_summary
+from claw_pipeline.plan import mpc
 from claw_sim.plan_envs import PlanEnv, make_plan_env
 
 TINY_CEM = ["--num_samples=4", "--num_elites=2", "--horizon=2", "--execute=2", "--iterations=2",
@@ -57,9 +59,10 @@ def tiny_claw(tmp_path_factory, ur5_lookup):
     """A tiny CLAW trained for 4 steps on the UR5 lookup frames (16², c = 2), saved as a checkpoint."""
     from lerobot.configs.types import FeatureType, PolicyFeature
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
-    from lerobot_policy_claw.configuration_claw import ClawConfig
-    from lerobot_policy_claw.modeling_claw import ClawPolicy
     from tiny_policies import TINY_CLAW_KW
+
+    from lerobot_policy_claw.claw.configuration_claw import ClawConfig
+    from lerobot_policy_claw.claw.modeling_claw import ClawPolicy
 
     torch.manual_seed(0)
     features = {"observation.images.front": PolicyFeature(FeatureType.VISUAL, (3, 64, 64))}
@@ -86,7 +89,7 @@ def _flags(ckpt, out, lookup, env="claw_ur5", problems=2):
 
 def _in_process(monkeypatch, args):
     """The console script's main() in this process (same code path, no interpreter start-up)."""
-    from claw_pipeline import plan
+    from claw_pipeline.plan import cli as plan
 
     monkeypatch.setattr(sys, "argv", ["claw-plan", *args])
     try:
@@ -130,12 +133,12 @@ def test_claw_plan_ur5_end_to_end_and_resume(tmp_path, tiny_claw, ur5_lookup, mo
     for i in range(n):  # the chosen plan is the lowest imagined cost of its decision, as the run reported
         j, k = viz["chosen"][i]
         assert viz["cand_costs"][i, j, k] == pytest.approx(rows[0]["claw"]["planned_costs"][i], rel=1e-5)
-    from claw_pipeline.rrd import read_rrd
+    from claw_pipeline.common.rrd import read_rrd
 
     ents = read_rrd(out / "plan.rrd")
     assert {"/plan/goal", "/plan/chosen/h0", "/plan/candidates/cem0/rank0", "/plan/real"} <= set(ents)
-    from claw_pipeline.rrd import images
-    from claw_pipeline.viz import VizConfig, write_views
+    from claw_pipeline.common.rrd import images
+    from claw_pipeline.viz.cli import VizConfig, write_views
 
     again_rrd = write_views(VizConfig(view="plan", plan_file=out / "viz_problem.npz", output=tmp_path / "v.rrd"))
     shown = images(read_rrd(again_rrd)["/plan/chosen/h1"])
@@ -223,7 +226,7 @@ def test_true_world_model_plans_the_right_actions():
     """With the true dynamics as the world model, MPC-CEM + the lookup reaches every goal."""
     d = 8
     codes = F.normalize(torch.randn(5, d, generator=torch.Generator().manual_seed(0)), dim=-1)
-    table = planning.LookupTable(latents=codes, windows=torch.arange(5.0).view(5, 1, 1), dtype="int64")
+    table = LookupTable(latents=codes, windows=torch.arange(5.0).view(5, 1, 1), dtype="int64")
 
     def true_rollout(obs, z):  # decode each latent to its action, move the dot read off the image
         actions = table.actions_for(z.reshape(-1, d)).reshape(*z.shape[:2])
@@ -241,28 +244,28 @@ def test_true_world_model_plans_the_right_actions():
     env = GridEnv()
     wins = 0
     for k in range(4):
-        problem = planning.make_problem(env, 10, k, 15, 0.001)
+        problem = mpc.make_problem(env, 10, k, 15, 0.001)
         gen = torch.Generator().manual_seed(k)
-        res = planning.run_plan(env, problem, true_rollout, table, 16, 0.001, execute=5, max_iterations=20,
+        res = mpc.run_plan(env, problem, true_rollout, table, 16, 0.001, execute=5, max_iterations=20,
                                 generator=gen, latent_dim=d, num_samples=64, num_elites=16, iterations=5)
         # replaying the executed actions from the start reaches the final real frame it reported
         env.reset(problem.seed)
         for a in res.actions:
             frame = env.step(np.array(a))
-        assert planning.frame_mse(frame, problem.goal) == pytest.approx(res.final_mse)
+        assert mpc.frame_mse(frame, problem.goal) == pytest.approx(res.final_mse)
         wins += res.success
         if res.success:
             assert res.final_mse < 0.001 and res.mpc_iterations <= 20
     assert wins == 4
-    rnd = planning.run_random(env, planning.make_problem(env, 10, 0, 15, 0.001), 5, 20, 0.001)
+    rnd = mpc.run_random(env, mpc.make_problem(env, 10, 0, 15, 0.001), 5, 20, 0.001)
     assert rnd.env_steps == 5 * rnd.mpc_iterations
 
 
 def test_success_summary_sem():
-    s = planning.success_summary([True, False, True, True])
+    s = success_summary([True, False, True, True])
     assert s["success_rate"] == 0.75 and s["successes"] == 3 and s["n"] == 4
     assert s["sem"] == pytest.approx(np.std([1, 0, 1, 1], ddof=1) / 2)
-    assert planning.success_summary([True])["sem"] is None
+    assert success_summary([True])["sem"] is None
 
 
 @pytest.mark.parametrize("objective", ["claw", "lapo", "adaworld"])
@@ -270,13 +273,13 @@ def test_cem_plans_in_each_objectives_latent_space(objective):
     """claw-plan's CEM samples where each world model was trained: CLAW's unit sphere (as before the
     baselines), LAPO's codebook (its quantiser applied to the samples), AdaWorld's N(0, I) prior."""
     from lerobot.configs.types import FeatureType, PolicyFeature
-    from lerobot_claw.planner import mpc_cem
-    from lerobot_policy_claw.configuration_claw import ClawConfig
-    from lerobot_policy_claw.modeling_claw import ClawPolicy
     from tiny_policies import TINY_CLAW_KW
 
-    from claw_pipeline.plan import make_rollout_fn
-    from claw_pipeline.plan_latents import latent_space
+    from claw_pipeline.common.latent_spaces import latent_space
+    from claw_pipeline.plan.cli import make_rollout_fn
+    from lerobot_claw.planner import mpc_cem
+    from lerobot_policy_claw.claw.configuration_claw import ClawConfig
+    from lerobot_policy_claw.claw.modeling_claw import ClawPolicy
 
     torch.manual_seed(0)
     features = {"observation.images.front": PolicyFeature(FeatureType.VISUAL, (3, 16, 16))}
@@ -289,7 +292,7 @@ def test_cem_plans_in_each_objectives_latent_space(objective):
     space = latent_space(policy)
     seen = []
 
-    def rollout(obs, z, inner=make_rollout_fn(policy, 2, policy.config.sampler, torch.Generator().manual_seed(0))):
+    def rollout(obs, z, inner=make_rollout_fn(policy, 2, policy.config.sampler, torch.Generator().manual_seed(0))):  # noqa: B008  (bound once, on purpose)
         seen.append(z.clone())
         return inner(obs, z)
 

@@ -13,13 +13,14 @@ import json
 import tarfile
 from pathlib import Path
 
-import lerobot_policy_claw  # noqa: F401  (registers the types, as the CLIs do)
 import pytest
 import torch
 from fixtures.make_policy_checkpoints import ARCHIVE, predict
 from lerobot.configs.policies import PreTrainedConfig
 from lerobot.policies.factory import get_policy_class, make_pre_post_processors
 from safetensors.torch import load_file
+
+import lerobot_policy_claw  # noqa: F401  (registers the types, as the CLIs do)
 
 
 @pytest.fixture(scope="module")

@@ -8,22 +8,18 @@ import re
 from collections import Counter
 from pathlib import Path
 
-import lerobot_policy_claw  # noqa: F401
 import numpy as np
 import pandas as pd
 import pytest
 import torch
-from claw_dataset_tools.relabel_lib import (
-    METADATA_FILE,
-    RelabelError,
-    make_windows,
-    relabel_dataset,
-    shard_episodes,
-    target_indices,
-)
 from conftest import cli, kill_when, run_cli
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
 from tiny_policies import TINY_ACT_FLAGS, TINY_ACT_KW, TINY_CLAW_KW
+
+import lerobot_policy_claw  # noqa: F401
+from claw_dataset_tools.relabel.job import relabel_dataset
+from claw_dataset_tools.relabel.output import METADATA_FILE
+from claw_dataset_tools.relabel.windows import RelabelError, make_windows, shard_episodes, target_indices
 
 CAMERA = "observation.images.front"
 STRIDE = 2
@@ -31,8 +27,9 @@ STRIDE = 2
 
 def save_tiny_claw(path: Path, stride: int = STRIDE) -> Path:
     from lerobot.configs.types import FeatureType, PolicyFeature
-    from lerobot_policy_claw.configuration_claw import ClawConfig
-    from lerobot_policy_claw.modeling_claw import ClawPolicy
+
+    from lerobot_policy_claw.claw.configuration_claw import ClawConfig
+    from lerobot_policy_claw.claw.modeling_claw import ClawPolicy
 
     torch.manual_seed(0)
     cfg = ClawConfig(
@@ -88,7 +85,7 @@ def relabelled(block_world_with_actions, claw_ckpt, tmp_path_factory):
 
 def expected_latents(dataset, ckpt: Path) -> np.ndarray:
     """z_t = LAM(o_t, o_min(t+s, L-1)) per episode, frames read one by one through LeRobotDataset."""
-    from lerobot_policy_claw.modeling_claw import ClawPolicy
+    from lerobot_policy_claw.claw.modeling_claw import ClawPolicy
 
     policy = ClawPolicy.from_pretrained(ckpt)
     ds = LeRobotDataset(dataset[0], root=dataset[1], video_backend="pyav")
@@ -140,7 +137,7 @@ def test_output_shapes_norms_stats_metadata(relabelled, block_world_with_actions
 
 
 def test_latents_pair_frames_within_episodes(relabelled, block_world_with_actions, claw_ckpt):
-    from lerobot_policy_claw.modeling_claw import ClawPolicy
+    from lerobot_policy_claw.claw.modeling_claw import ClawPolicy
 
     latents = parquet_column(relabelled[0], "action")
     expected = expected_latents(block_world_with_actions, claw_ckpt)
@@ -260,8 +257,9 @@ def test_two_processes_match_one(relabelled, block_world_with_actions, claw_ckpt
 def test_bad_inputs_fail_clearly(block_world_with_actions, claw_ckpt, tmp_path):
     repo_id, root = block_world_with_actions
     from lerobot.configs.types import FeatureType, PolicyFeature
-    from lerobot_policy_claw.configuration_claw_act import ClawActConfig
-    from lerobot_policy_claw.modeling_claw_act import ClawActPolicy
+
+    from lerobot_policy_claw.claw_act.configuration_claw_act import ClawActConfig
+    from lerobot_policy_claw.claw_act.modeling_claw_act import ClawActPolicy
 
     act_dir = tmp_path / "claw_act_ckpt"
     ClawActPolicy(
@@ -407,7 +405,7 @@ def test_image_datasets_are_read_through_lerobot(claw_ckpt, tmp_path):
     assert json.loads((bf16 / METADATA_FILE).read_text())["autocast"] == "bf16"
 
 
-# --- the promised error and resume paths (docs/relabel.md "Resume and several processes") -------
+# --- the promised error and resume paths (docs/reference/claw-relabel.md "Resume and several processes") ---
 
 
 def side_file_windows(work: Path) -> list[tuple[str, int]]:
@@ -481,16 +479,16 @@ def interrupt_after(flushes: int):
 def test_windows_missing_at_the_merge_are_named_and_a_rerun_completes_them(
     block_world_kwargs, block_world_clean, tmp_path, monkeypatch
 ):
-    from claw_dataset_tools import relabel_lib
+    from claw_dataset_tools.relabel import job
 
-    compute = relabel_lib.compute_latents
+    compute = job.compute_latents
 
     def a_rank_that_stopped(policy, frames, *args, **kwargs):  # episode 1's windows never get computed
         frames.windows = [w for w in frames.windows if w.episode != 1]
         return compute(policy, frames, *args, **kwargs)
 
     out = tmp_path / "out"
-    monkeypatch.setattr(relabel_lib, "compute_latents", a_rank_that_stopped)
+    monkeypatch.setattr(job, "compute_latents", a_rank_that_stopped)
     message = (
         "latents missing for 3 windows of episodes [1]; a rank failed or was stopped: rerun the same command"
     )
@@ -516,7 +514,7 @@ def test_a_work_dir_from_another_run_is_refused(
     saved = sorted(p.name for p in (work / "latents").iterdir())
     manifest = (work / "manifest.json").read_bytes()
     other_stride = save_tiny_claw(tmp_path / "stride3", stride=3)
-    from lerobot_policy_claw.modeling_claw import ClawPolicy
+    from lerobot_policy_claw.claw.modeling_claw import ClawPolicy
 
     retrained = ClawPolicy.from_pretrained(claw_ckpt)  # the same config, other weights
     with torch.no_grad():

@@ -7,7 +7,15 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-from claw_sim.tasks import TASKS, SceneState, StageTracker, cup_grasped, cup_over_duck, duck_in_target, get_task
+from claw_sim.tasks import (
+    TASKS,
+    SceneState,
+    StageTracker,
+    cup_grasped,
+    cup_over_duck,
+    duck_in_target,
+    get_task,
+)
 
 
 @pytest.fixture(params=["ur5e", "hand"])

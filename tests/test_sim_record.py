@@ -60,7 +60,7 @@ def test_recorded_seed_replays_the_episode(demos):
         stored = np.stack([ds.hf_dataset[i]["action"] for i in range(len(ds.hf_dataset))])
         env = ClawTabletopEnv("push_duck")
         replayed = []
-        result = run_episode(env, entry["seed"], on_step=lambda obs, a: replayed.append(a))
+        result = run_episode(env, entry["seed"], on_step=lambda obs, a: replayed.append(a))  # noqa: B023  (called within this iteration)
         env.close()
         # Bit for bit (the dataset stores float32), step for step, with the same outcome.
         replayed = np.stack(replayed).astype(np.float32)

@@ -59,7 +59,7 @@ def test_recorded_actions_and_states_are_what_the_env_saw(play_with_actions):
     try:
         for episode, seed in enumerate((SEED, SEED + 1)):
             actions, states = [], []
-            run_play(env, seed, PLAY_STEPS, on_step=lambda obs, a: (actions.append(a), states.append(obs["agent_pos"])))
+            run_play(env, seed, PLAY_STEPS, on_step=lambda obs, a: (actions.append(a), states.append(obs["agent_pos"])))  # noqa: B023  (called within this iteration)
             assert np.allclose(_column(ds, "action", episode), np.stack(actions), atol=1e-6)
             assert np.allclose(_column(ds, "observation.state", episode), np.stack(states), atol=1e-6)
     finally:
@@ -83,9 +83,10 @@ def test_claw_forward_ignores_the_action_column(play_with_actions):
     from lerobot.datasets.factory import resolve_delta_timestamps
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
     from lerobot.utils.feature_utils import dataset_to_policy_features
-    from lerobot_policy_claw.configuration_claw import ClawConfig
-    from lerobot_policy_claw.modeling_claw import ClawPolicy
-    from lerobot_policy_claw.processor_claw import make_claw_pre_post_processors
+
+    from lerobot_policy_claw.claw.configuration_claw import ClawConfig
+    from lerobot_policy_claw.claw.modeling_claw import ClawPolicy
+    from lerobot_policy_claw.claw.processor_claw import make_claw_pre_post_processors
 
     repo_id, root = play_with_actions
     meta = LeRobotDatasetMetadata(repo_id, root=root)

@@ -1,4 +1,4 @@
-"""claw-sim-record's promises about failures and interruptions (docs/sim.md, "Recording data").
+"""claw-sim-record's promises about failures and interruptions (docs/reference/sim.md, "Recording data").
 
 - failed demos are skipped, listed in the record file and printed, also across a resume;
 - `--max_attempts` exhausted is a clear error (exit 2, no traceback), and a rerun with more attempts

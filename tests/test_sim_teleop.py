@@ -51,7 +51,7 @@ def test_teleop_is_seeded():
     runs = []
     for _ in range(2):
         actions = []
-        run_episode(env, 4, on_step=lambda obs, a: actions.append(a))
+        run_episode(env, 4, on_step=lambda obs, a: actions.append(a))  # noqa: B023  (called within this iteration)
         runs.append(np.stack(actions))
     env.close()
     assert np.array_equal(runs[0], runs[1])

@@ -12,9 +12,10 @@ import json
 import numpy as np
 import pytest
 import torch
-from claw_pipeline.rrd import blueprint_count, images, read_rrd, scalars
 from conftest import run_cli
 from tiny_policies import TINY_CLAW_FLAGS
+
+from claw_pipeline.common.rrd import blueprint_count, images, read_rrd, scalars
 
 TINY_CLAW = ["--policy.type=claw", *TINY_CLAW_FLAGS, "--policy.num_sampling_steps=2", "--policy.diagnostics_freq=0"]
 COMMON = ["--num_workers=0", "--policy.device=cpu", "--wandb.enable=false", "--policy.push_to_hub=false"]
@@ -100,7 +101,7 @@ def test_episode_view_shows_the_frames_and_the_relabelled_latents(recording, lat
 
 def _claw(claw_ckpt):
     import lerobot_policy_claw  # noqa: F401
-    from lerobot_policy_claw.modeling_claw import ClawPolicy
+    from lerobot_policy_claw.claw.modeling_claw import ClawPolicy
 
     return ClawPolicy.from_pretrained(claw_ckpt).eval()
 
@@ -118,7 +119,7 @@ def _u8(frames: torch.Tensor) -> np.ndarray:
 
 def _expected_rollout(policy, first: torch.Tensor, z: torch.Tensor) -> np.ndarray:
     """`rollout(first, z)` as claw-viz runs it (--num_sampling_steps=2, --seed=0), as 8-bit HWC frames."""
-    from claw_pipeline.views.common import resize_frames
+    from claw_pipeline.common.views import resize_frames
 
     first = resize_frames(first[None], policy.config.image_size)  # the model's resolution
     with torch.no_grad():
@@ -133,7 +134,7 @@ def test_imagination_rolls_out_the_inferred_latents_from_the_first_frame(recordi
     np.testing.assert_array_equal(gt[0], rollout[0])  # the rollout starts from the real first frame
     policy = _claw(claw_ckpt)
     frames = _episode_frames(_dataset(*latent_dataset), 0, int(policy.config.frame_stride or 1))
-    from claw_pipeline.views.common import resize_frames
+    from claw_pipeline.common.views import resize_frames
 
     np.testing.assert_array_equal(np.stack(gt), _u8(resize_frames(frames, policy.config.image_size)))
     with torch.no_grad():
@@ -157,7 +158,7 @@ def test_transfer_applies_the_source_latents_to_the_target_first_frame(recording
     ds, policy = _dataset(*latent_dataset), _claw(claw_ckpt)
     stride = int(policy.config.frame_stride or 1)
     src, tgt = _episode_frames(ds, 0, stride), _episode_frames(ds, 2, stride)
-    from claw_pipeline.views.common import resize_frames
+    from claw_pipeline.common.views import resize_frames
 
     np.testing.assert_array_equal(np.stack(target), _u8(resize_frames(tgt, policy.config.image_size)))
     with torch.no_grad():

@@ -5,9 +5,10 @@ only the configuration modules: registering the types must not pull in model or 
 """
 
 from claw_sim import env_config  # noqa: F401  (registers --env.type=claw_ur5)
-from lerobot_policy_claw import configuration_claw, configuration_claw_act  # noqa: F401  (claw, claw_act)
-from lerobot_policy_claw import configuration_claw_latent_bc  # noqa: F401  (claw_latent_bc)
-from lerobot_policy_claw.cli_checks import check_policy_path_overrides
+from lerobot_policy_claw.claw import configuration_claw  # noqa: F401  (registers claw)
+from lerobot_policy_claw.claw_act import configuration_claw_act  # noqa: F401  (registers claw_act)
+from lerobot_policy_claw.claw_act.cli_checks import check_policy_path_overrides
+from lerobot_policy_claw.claw_latent_bc import configuration_claw_latent_bc  # noqa: F401  (registers claw_latent_bc)
 
 # Before LeRobot's parser: `--policy.path=<act or claw checkpoint> --policy.stage=...` gets the
 # claw_act message instead of argparse's "unrecognized arguments: --stage" (see cli_checks).

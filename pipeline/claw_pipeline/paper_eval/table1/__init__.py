@@ -1,0 +1,1 @@
+"""Table 1 of `claw-paper-eval`: latent behaviour cloning with nearest-neighbour action lookup."""

@@ -1,0 +1,1 @@
+"""Table 2 of `claw-paper-eval`: visual planning with MPC-CEM."""

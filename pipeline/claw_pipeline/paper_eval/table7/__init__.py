@@ -1,0 +1,1 @@
+"""Table 7 of `claw-paper-eval`: controllability (PSNR and ΔPSNR)."""

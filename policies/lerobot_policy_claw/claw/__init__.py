@@ -1,0 +1,1 @@
+"""The `claw` policy: the CLAW latent action model trained jointly with its diffusion world model."""
