@@ -33,7 +33,6 @@ from .sampler import check_sampler, sample
 from .uvit import UViT
 from .vpsde import VPSDE
 
-
 TARGETS = ("frame", "residual")
 LOSS_WEIGHTINGS = ("none", "min_snr")
 PREDICTIONS = ("eps", "v")

@@ -9,7 +9,7 @@ and the action token's output goes through an MLP to `latent_dim` and is ℓ2-no
 two frames' patches and their difference (3·C channels): a token then sees the motion at its place
 directly, where the paper's separate tokens must first find their twin in the other frame by
 attention. At CPU scale a supervised read-out of the true action learns an order of magnitude
-faster with it (docs/model.md, "Latents that carry the action").
+faster with it (docs/log/2026-12-16-latent-action-recipe.md, "Latents that carry the action").
 """
 
 from __future__ import annotations

@@ -4,7 +4,7 @@
 then a crop back to the frame size), a new offset per clip. The motion between the clip's frames
 survives; where the motion happens does not. Fed only to the LAM while the world model keeps the
 unshifted frames, it leaves the LAM nothing reliable to report but the motion itself — the place
-of the arm, which otherwise leaks into z as the next absolute position (docs/model.md, "Latents
+of the arm, which otherwise leaks into z as the next absolute position (docs/log/2026-12-16-latent-action-recipe.md, "Latents
 that carry the action"). `CLAW.training_loss(..., lam_shift=k)` applies it; the policy switches it
 on at `lam_shift_start_step`, once the world model has learned to listen to z at all.
 """

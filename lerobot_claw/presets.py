@@ -17,7 +17,7 @@ PRESETS: dict[str, dict[str, int]] = {
         "max_actions": 4,
     },
     # 32x32 frames, 64 tokens each: ~1/15 of the paper's FLOPs per sample, for CPU runs (what such runs
-    # learn in minutes, and what they do not yet: docs/model.md, "Learning at CPU scale").
+    # learn in minutes, and what they do not yet: docs/log/2026-12-12-model-learning.md, "Learning at CPU scale").
     "small": {
         "image_size": 32, "patch_size": 4, "latent_dim": 32,
         "lam_dim": 128, "lam_depth": 4, "lam_heads": 4,

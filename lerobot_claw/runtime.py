@@ -15,10 +15,10 @@ def keep_freed_memory() -> bool:
 
     Why: a CLAW training step at the paper size allocates and frees attention tensors of tens of
     MB per block. By default each one above the mmap threshold is a fresh mmap whose pages fault in
-    (zeroed) on first touch — 0.5-1 M minor page faults and 1.4-2 s of system time per ~8 s step
-    on this project's 2-core CPU. With the heap kept, the faults stop after the first step and the
-    step is ~19 % faster (docs/model.md, "Speed"). The cost is that the process keeps its peak
-    memory until it exits, which a training process does anyway.
+    (zeroed) on first touch, and the page faults cost a large share of a CPU step's time. With the
+    heap kept, the faults stop after the first step (figures: docs/log/2026-12-12-model-speed.md).
+    The cost is that the process keeps its peak memory until it exits, which a training process
+    does anyway.
     """
     global _kept
     if _kept:

@@ -24,8 +24,8 @@ def set_attention_kernel(kernel: str) -> None:
     """Picks how `attention` runs: "sdpa" (torch's fused kernels), "matmul" (bmm + softmax) or "auto".
 
     "auto" uses "matmul" on CPU when a backward pass will follow and "sdpa" otherwise: on CPU the
-    fused bf16 SDPA forward is ~2x faster than bmm + softmax, but its backward is ~2x slower, and a
-    whole paper-size training step measured ~20 % faster with "matmul" (docs/model.md). The matmul
+    fused bf16 SDPA forward is faster than bmm + softmax, but its backward is slower, and a whole
+    paper-size training step is faster with "matmul" (docs/log/2026-12-12-model-speed.md). The matmul
     path stores the attention probabilities, so it costs memory (B·heads·L·keys per block).
     """
     global _attention_kernel
@@ -52,7 +52,7 @@ class _InPlaceSoftmax(torch.autograd.Function):
     tensors of a training step, and the backward needs no mask: masked probabilities are exactly 0,
     so the plain softmax backward already gives them zero gradient (autograd's own handling of an
     in-place masked fill would pass over the whole gradient once more). Together with the in-place
-    backward this is ~10 % of the attention's time at the paper size (docs/model.md, "Speed").
+    backward this is a measurable share of the attention's time (docs/log/2026-12-12-model-speed.md).
     """
 
     @staticmethod
@@ -217,7 +217,7 @@ def mimetic_attention_init(attn: Attention) -> None:
     e.g. the same place in the other frame, starts out carrying the difference of the two).
     Each head gets its own slice of one orthonormal basis. Why: with the ViT 0.02 init a small LAM
     could not learn even a supervised action readout in 1,200 steps and the world model took ~3x
-    longer to learn to copy o_i (docs/model.md, "Learning at CPU scale")."""
+    longer to learn to copy o_i (docs/log/2026-12-12-model-learning.md, "Learning at CPU scale")."""
     d = attn.proj.in_features
     qk = torch.linalg.qr(torch.randn(d, d))[0].T  # (D, D) orthonormal rows, split over the heads
     vo = torch.linalg.qr(torch.randn(d, d))[0].T

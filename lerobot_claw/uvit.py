@@ -146,7 +146,7 @@ class UViT(nn.Module):
         starts the final 3x3 conv as the identity (Dirac), as U-ViT/DiT zero-init their last layer:
         ε̂ starts at exactly 0 instead of a random field, so the net learns ε̂ ≈ x_t at high noise
         and the copy-from-o_i path within the first hundred steps instead of first unlearning the
-        random head (bench/probe_claw_learning.py, docs/model.md "Learning at CPU scale"). The
+        random head (experiments/probe_claw_learning.py, docs/log/2026-12-12-model-learning.md "Learning at CPU scale"). The
         output is then input-independent until the first optimizer step; tests that probe the
         wiring of an untrained net pass False.
 

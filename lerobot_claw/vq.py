@@ -13,7 +13,7 @@ entries. As in LAPO's `VQEmbeddingEMA` (VQ-VAE with EMA codebook updates, van de
   of the world model's loss w.r.t. the latent goes to `h` unchanged.
 LAPO's own sizes: codes of 16 dims, 64 entries per codebook, commitment 0.05, decay 0.999, entries
 initialised uniform in ±5/K. Here the latent keeps the project's 32 dims, as 2 groups of 16
-(docs/model.md, "Baselines: LAPO and AdaWorld").
+(docs/reference/model.md, "Baselines: LAPO and AdaWorld").
 
 `QuantizedLAM` is the LAPO inverse-dynamics model: the project's ViT LAM (its head output before
 any normalisation, `LatentActionModel.embed`) followed by the quantiser. Its latents are the

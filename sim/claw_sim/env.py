@@ -183,8 +183,8 @@ class ClawTabletopEnv(gym.Env):
     # ----------------------------------------------------------------------------------------- control
 
     def _arm_ik(self, pinch_target: np.ndarray, qpos_from: np.ndarray) -> np.ndarray:
-        T_wp = lie.SE3.from_rotation_and_translation(self._down, pinch_target)
-        T_wa = T_wp @ self._T_pa
+        T_wp = lie.SE3.from_rotation_and_translation(self._down, pinch_target)  # noqa: N806  (T_ab: the transform from frame b to a)
+        T_wa = T_wp @ self._T_pa  # noqa: N806
         return self._ik.solve(pos=T_wa.translation(), quat=T_wa.rotation().wxyz, curr_qpos=qpos_from)
 
     def _apply_action(self, action: np.ndarray) -> None:

@@ -1,4 +1,4 @@
-"""Regenerates the images of docs/sim.md: `MUJOCO_GL=egl python -m claw_sim.figures docs/images`."""
+"""Regenerates the images of docs/reference/sim.md: `MUJOCO_GL=egl python -m claw_sim.figures docs/images`."""
 
 import sys
 from pathlib import Path
@@ -32,14 +32,14 @@ def main(out: str = "docs/images") -> None:
             env.close()
         env = ClawTabletopEnv(task, image_size=128)
         frames: list[np.ndarray] = []
-        run_episode(env, 0, on_step=lambda obs, _: frames.append(obs["pixels"]["front"]))
+        run_episode(env, 0, on_step=lambda obs, _: frames.append(obs["pixels"]["front"]))  # noqa: B023  (called within this iteration)
         frames.append(env.render())
         env.close()
         _save(_strip(frames, 6), folder / f"sim_{task}_demo.png")
     for embodiment in ("ur5e", "hand"):
         env = ClawTabletopEnv("push_and_cover_duck", image_size=256, embodiment=embodiment, wrist_camera=True)
         frames = []
-        run_episode(env, 2, on_step=lambda obs, _: frames.append(obs["pixels"]["front"]))
+        run_episode(env, 2, on_step=lambda obs, _: frames.append(obs["pixels"]["front"]))  # noqa: B023  (called within this iteration)
         obs, _ = env.reset(seed=2)
         _save(np.concatenate([frames[len(frames) // 2], obs["pixels"]["wrist"]], axis=1), folder / f"sim_{embodiment}_front_wrist.png")
         env.close()

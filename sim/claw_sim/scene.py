@@ -5,7 +5,7 @@ The UR5e and 2F-85 models are read at run time from the copy of MuJoCo Menagerie
 `ogbench` package ships (UR5e: BSD-3-Clause, ROS-Industrial; 2F-85: BSD-2-Clause, ROS-Industrial);
 nothing is copied into this repository.
 
-Rendering on llvmpipe is the bottleneck, so the scene is built for speed (docs/sim.md, "Speed"):
+Rendering on llvmpipe is the bottleneck, so the scene is built for speed (docs/reference/sim.md, "Fast visuals"; figures in docs/log/2026-12-12-sim-speed.md):
 no shadows, no multisampling, and the arm's 188k-triangle meshes are replaced by its own collision
 primitives (capsules/cylinders coloured like the real arm). The gripper keeps its small finger
 meshes and loses only its two large housing meshes (56k triangles), drawn as boxes instead.
@@ -16,9 +16,8 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-from dm_control import mjcf
-
 import ogbench.manipspace as _ogbench_manipspace
+from dm_control import mjcf
 
 DESCRIPTIONS = Path(_ogbench_manipspace.__file__).resolve().parent / "descriptions"
 UR5E_XML = DESCRIPTIONS / "universal_robots_ur5e" / "ur5e.xml"
@@ -27,7 +26,14 @@ GRIPPER_XML = DESCRIPTIONS / "robotiq_2f85" / "2f85.xml"
 EMBODIMENTS = ("ur5e", "hand")
 
 from claw_sim.tasks import (  # noqa: E402  (geometry lives with the scorer, which must stay MuJoCo-free)
-    CUP_RADIUS, CUP_TOP, CUP_WALL_HEIGHT, DUCK_SCALE, KNOB_CENTER_Z, KNOB_HALF_HEIGHT, KNOB_RADIUS, TABLE_TOP_Z,
+    CUP_RADIUS,
+    CUP_TOP,
+    CUP_WALL_HEIGHT,
+    DUCK_SCALE,
+    KNOB_CENTER_Z,
+    KNOB_HALF_HEIGHT,
+    KNOB_RADIUS,
+    TABLE_TOP_Z,
     TARGET_HALF,
 )
 

@@ -144,7 +144,7 @@ def _point_segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> floa
 # object bounds with the target 12-20 cm away in any direction. "table": one tabletop set-up with
 # jitter, like a real robot's task: the duck in an 8 x 8 cm patch on the right of the workspace, the
 # target 12-16 cm further from the base (heading within +-20 deg), the cup in an 8 x 8 cm patch on
-# the left, every heading of the duck. docs/claw_act.md ("What made scratch learn") says why: with
+# the left, every heading of the duck. docs/log/2026-12-16-act-scratch.md ("The layouts decided it") says why: with
 # the object poses *given*, cloning 20 demos reaches 0.1 on held-out wide layouts (it needs ~100-200
 # demos), while 20 demos cover the table family.
 LAYOUTS = ("wide", "table")

@@ -198,7 +198,7 @@ class PlayOperator(_Operator):
                     yield from self._place_cup(lambda: self.env.duck_pos[:2])
                 else:
                     spot = self._random_xy()
-                    yield from self._place_cup(lambda: spot)
+                    yield from self._place_cup(lambda: spot)  # noqa: B023  (called within this iteration)
                 yield from self._retreat()
 
 
@@ -209,7 +209,7 @@ def run_episode(env: ClawTabletopEnv, seed: int, max_steps: int | None = None, o
     operator = ScriptedTeleop(env, seed=seed)
     limit = max_steps or env.spec_task.max_episode_steps
     steps = 0
-    for steps in range(1, limit + 1):
+    for steps in range(1, limit + 1):  # noqa: B007  (the count is read after the loop)
         action = operator.act()
         if on_step is not None:
             on_step(obs, action)

@@ -1,7 +1,7 @@
 """Recorders for benchmarks written by others (Crafter, Procgen, OGBench Scene), behind `claw-record-env`.
 
 Each recorder module imports its simulator lazily, so importing this package is cheap; see
-docs/benchmarks.md. `ENVS` maps the `--env` names to the recorder class paths.
+docs/reference/claw-record-env.md. `ENVS` maps the `--env` names to the recorder class paths.
 """
 
 ENVS = {

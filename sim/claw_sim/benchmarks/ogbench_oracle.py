@@ -20,7 +20,7 @@ Rendering (`--render`): `default` is OGBench's own visuals (4096² shadow map, 4
 on this CPU); `fast` shrinks only the shadow map to 1024² (the frames differ from the default by
 ~0.2/255 on average, so they are what a policy trained or evaluated on OGBench's default sees);
 `flat` also drops shadows and multisampling (much faster, but the look changes: ~20/255 mean
-difference), for data whose policy is also evaluated with `flat`. docs/benchmarks.md has timings.
+difference), for data whose policy is also evaluated with `flat`. docs/log/2026-12-16-benchmarks-recorders.md has timings.
 """
 
 import numpy as np

@@ -47,7 +47,7 @@ class RecordEnvConfig:
     seed: int = 0  # episode i uses seed + i
     max_steps: int | None = None  # frames per episode at most; None: the env's (crafter 500, procgen 1000, ogbench 1001)
     task: str | None = None  # crafter: greedy_wood | single_wood; ogbench_scene: any | open_drawer | close_drawer | push_button
-    render: str | None = None  # ogbench_scene: default | fast | flat (see docs/benchmarks.md)
+    render: str | None = None  # ogbench_scene: default | fast | flat (see docs/reference/claw-record-env.md)
     part_size: int = 10  # episodes per resumable part
 
     def validate(self) -> None:
@@ -108,7 +108,7 @@ def record(cfg: RecordEnvConfig) -> dict:
                     frame = {CAMERA_KEY: image}
                     if cfg.mode == "lookup":
                         frame["action"] = action
-                    frames.append(frame)
+                    frames.append(frame)  # noqa: B023  (called within this iteration)
 
                 result = recorder.episode(seed, max_steps, keep)
                 for frame in frames:
