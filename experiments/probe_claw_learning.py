@@ -9,11 +9,11 @@ Cheap meters (no sampling), on a fixed held-out batch at fixed noise levels t an
 - `eps_ratio@t`: std(ε̂) / std(ε) at the highest t (< 1 is the under-estimate that makes the PF-ODE
   blow up).
 - latent effective rank / mean cosine of the held-out latents.
-At the end, the sampling meters of `lerobot_policy_claw.diagnostics.compute_meters` (PF-ODE
+At the end, the sampling meters of `lerobot_policy_claw.claw.diagnostics.compute_meters` (PF-ODE
 prediction PSNR vs copy-first, delta_psnr, leakage).
 
-    OMP_NUM_THREADS=1 .venv/bin/python bench/probe_claw_learning.py --steps 600 --eval-every 100
-    OMP_NUM_THREADS=1 .venv/bin/python bench/probe_claw_learning.py --init-scheme vit --variant xavier,pos1
+    OMP_NUM_THREADS=1 .venv/bin/python experiments/probe_claw_learning.py --steps 600 --eval-every 100
+    OMP_NUM_THREADS=1 .venv/bin/python experiments/probe_claw_learning.py --init-scheme vit --variant xavier,pos1
 
 `--copy-test` trains the world model alone on c = 1 with the target frame equal to o_i and a fixed
 z: how fast it learns to copy o_i, the first thing CLAW's world model must do.
@@ -27,9 +27,9 @@ import time
 
 import numpy as np
 import torch
-from claw_dataset_tools.synthetic import render_block_world
-from lerobot_policy_claw.diagnostics import compute_meters
+from torch import Tensor
 
+from claw_dataset_tools.synthetic import render_block_world
 from lerobot_claw import (
     CLAW,
     VPSDE,
@@ -41,6 +41,7 @@ from lerobot_claw import (
     psnr,
 )
 from lerobot_claw.metrics import mean_pairwise_cosine
+from lerobot_policy_claw.claw.diagnostics import compute_meters
 
 
 def block_world_clips(
@@ -285,7 +286,7 @@ def main() -> None:
     train, train_actions = block_world_clips(args.seed, args.episodes, **clips)
     held_all, held_actions_all = block_world_clips(args.seed + 1000, 4, **clips)
     pick = torch.randperm(len(held_all), generator=torch.Generator().manual_seed(1))[: args.eval_clips]
-    held, held_actions = held_all[pick], held_actions_all[pick]
+    held = held_all[pick]
     common = {"image_size": args.size, "patch_size": args.patch, "latent_dim": args.latent_dim, "init": args.init_scheme}
     lam = LatentActionModel(dim=args.lam_dim, depth=args.lam_depth, heads=args.heads, **common)
     wm = UViT(dim=args.wm_dim, depth=args.wm_depth, heads=args.heads, max_actions=max(args.c, 2), **common)

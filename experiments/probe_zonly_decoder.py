@@ -23,7 +23,7 @@ x_{i+s} - o_i, the pixel anchor of the action probe); their shuffled twin is 0 b
 latent_dim), what a latent that is exactly the action and nothing else lets a z-only decoder gain
 (the gain a leak-free z still has: the action says something about where things are).
 
-    OMP_NUM_THREADS=1 .venv/bin/python bench/probe_zonly_decoder.py \\
+    OMP_NUM_THREADS=1 .venv/bin/python experiments/probe_zonly_decoder.py \\
         --checkpoint <run>/checkpoints/last/pretrained_model \\
         --train-root <claw-demo>/datasets/play --test-root <claw-demo>/datasets/probe_play_ur5e
 """
@@ -39,15 +39,21 @@ from pathlib import Path
 import numpy as np
 import torch
 import torch.nn.functional as F  # noqa: N812
-from lerobot_policy_claw.action_probe import pair_starts, pair_targets, probe_columns, probe_pair_chunks
 
 from lerobot_claw import pca_apply, pca_fit, score_zonly_decoder, train_zonly_decoder
+from lerobot_policy_claw.diagnose.action_probe import (
+    pair_starts,
+    pair_targets,
+    probe_columns,
+    probe_pair_chunks,
+)
 
 
 def load(checkpoint: str):
     from lerobot.configs.policies import PreTrainedConfig
     from lerobot.policies.factory import make_pre_post_processors
-    from lerobot_policy_claw.modeling_claw import ClawPolicy
+
+    from lerobot_policy_claw.claw.modeling_claw import ClawPolicy
 
     cfg = PreTrainedConfig.from_pretrained(checkpoint)
     cfg.device = "cpu"
@@ -83,7 +89,7 @@ def unit(x: torch.Tensor, mean: torch.Tensor, std: torch.Tensor) -> torch.Tensor
 
 def train_decoder(config, z_tr: torch.Tensor, y_tr: torch.Tensor, steps: int, batch: int, lr: float, seed: int):
     """A fresh world model of the checkpoint's architecture (init seeded by `seed`), trained on the z-only task only."""
-    from lerobot_policy_claw.modeling_claw import build_model
+    from lerobot_policy_claw.claw.modeling_claw import build_model
 
     torch.manual_seed(seed)
     return train_zonly_decoder(build_model(config), z_tr, y_tr, steps, batch, lr, seed=seed, betas=(0.9, 0.99))

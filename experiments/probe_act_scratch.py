@@ -1,4 +1,5 @@
-"""One row of the "What made scratch learn" table (docs/claw_act.md): scratch ACT on the teleop demos.
+"""One row of the "What made scratch learn" table (docs/log/2026-12-16-act-scratch.md): scratch ACT on
+the teleop demos.
 
 Records (or reuses, cached under --cache) the demos of a task with `claw-sim-record` exactly as
 `claw-demo` does (seeds from 0), trains `claw_act --policy.stage=scratch` with `lerobot-train` on
@@ -7,7 +8,7 @@ the last checkpoint with `lerobot-eval` on N seeds from --eval_seed (default 200
 demos' 0.., claw-demo's eval 1000.. and play's 100000..) and prints the mean progress ± SEM, n, the
 per-trial scores and the train / eval wall and CPU times (the CPU time is the steadier figure on a shared machine). One command per row, e.g.
 
-    OMP_NUM_THREADS=1 .venv/bin/python bench/probe_act_scratch.py --task push_duck --steps 300 \
+    OMP_NUM_THREADS=1 .venv/bin/python experiments/probe_act_scratch.py --task push_duck --steps 300 \
         --n 20 --name base -- --policy.backbone_layer=layer2
 
 Everything after `--` is passed to lerobot-train (later flags win over the preset's). Results are
@@ -29,8 +30,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "pipeline"))
 
-from claw_pipeline.presets import get_preset  # noqa: E402
-from claw_pipeline.report import read_progress_scores  # noqa: E402
+from claw_pipeline.demo.presets import get_preset  # noqa: E402
+from claw_pipeline.demo.report import read_progress_scores  # noqa: E402
 
 BIN = Path(sys.executable).parent
 
@@ -128,7 +129,7 @@ def main() -> None:
            "base": args.base, "layout": args.layout, "video_backend": args.video_backend, "from_run": args.from_run, "eval_args": args.eval_args, "mean": mean, "sd": sd, "sem": sem, "n": n, "scores": scores,
            "eval_seed": args.eval_seed, "train_s": round(t_train, 1), "eval_s": round(t_eval, 1),
            "train_cpu_s": round(CPU_S["train"], 1), "eval_cpu_s": round(CPU_S["eval"], 1),
-           "command": " ".join(["bench/probe_act_scratch.py", *sys.argv[1:]])}
+           "command": " ".join(["experiments/probe_act_scratch.py", *sys.argv[1:]])}
     with open(cache / "results.jsonl", "a") as fh:
         fh.write(json.dumps(row) + "\n")
     print(f"{args.task} {args.name}: progress {mean:.2f} ± {sem:.2f} (SEM, sd {sd:.2f}, n={n}, seeds "

@@ -10,7 +10,7 @@ probes the latents on *held-out* UR5e play recorded with its actions (seeds no p
   (the pixel anchor; PCA fitted on the probe's training episodes).
 - `leak`: ridge R² of z against the *next absolute* end-effector position (what a z that encodes
   the future frame carries), beside the pixel anchor of the same.
-- ΔPSNR, leakage PSNR, rank: `lerobot_policy_claw.diagnostics.compute_meters` on held-out clips.
+- ΔPSNR, leakage PSNR, rank: `lerobot_policy_claw.claw.diagnostics.compute_meters` on held-out clips.
 `--supervised` trains the same LAM with a linear head on the true actions of the training play
 instead: the ceiling of this LAM at this budget.
 `--train-from <claw-demo>/datasets/play` / `--probe-from <claw-demo>/datasets/probe_play_ur5e`
@@ -18,10 +18,10 @@ train / probe on the decoded AV1 video of claw-demo's datasets (the same seeds, 
 episodes) instead of the rendered arrays: what lerobot-train and claw-diagnose see.
 `--ema-decay` also probes weight averages of the LAM (the live run is unchanged: paired);
 `--oracle-z --oracle-drop I` feeds the world model the true action with dimension I zeroed, to
-measure what each action axis is worth to it (docs/log-2026-12-17.md, section 7).
+measure what each action axis is worth to it (docs/log/2026-12-17-probe-gap-act-width.md, section 7).
 
-    OMP_NUM_THREADS=1 .venv/bin/python bench/probe_claw_play.py --steps 2000
-    OMP_NUM_THREADS=1 .venv/bin/python bench/probe_claw_play.py --steps 2000 --lam-tokens fusion --supervised
+    OMP_NUM_THREADS=1 .venv/bin/python experiments/probe_claw_play.py --steps 2000
+    OMP_NUM_THREADS=1 .venv/bin/python experiments/probe_claw_play.py --steps 2000 --lam-tokens fusion --supervised
 
 Rendered play is cached under --cache (default /tmp/claw_play_cache), one file per MuJoCo version.
 """
@@ -37,12 +37,12 @@ from pathlib import Path
 import numpy as np
 import torch
 import torch.nn.functional as F  # noqa: N812
-from lerobot_policy_claw.diagnostics import compute_meters
-from lerobot_policy_claw.processor_claw import resize_frames
 
 from lerobot_claw import CLAW, VPSDE, LatentActionModel, UViT, adversarial_weight, effective_rank, psnr
 from lerobot_claw.lam_view import shift_clips
 from lerobot_claw.probes import cross_validated_ridge, episode_folds, pca_apply, pca_fit, ridge_probe
+from lerobot_policy_claw.claw.diagnostics import compute_meters
+from lerobot_policy_claw.claw.processor_claw import resize_frames
 
 TRAIN_SEEDS = {"ur5e": 100_000, "hand": 200_000}  # claw-demo's play seeds
 PROBE_SEED = 900_000

@@ -1,18 +1,19 @@
 """Can 20 demos teach a task at all on these layouts? Behaviour cloning on *privileged* state.
 
-A control for docs/claw_act.md, "What made scratch learn": it removes perception from the question.
+A control for docs/log/2026-12-16-act-scratch.md, "What made scratch learn": it removes perception from
+the question.
 The scripted teleoperator (`claw_sim.teleop.run_episode`, the same one `claw-sim-record` uses) is
 run on the demo seeds 0..N-1 while the probe records, per step, the true scene — end-effector xyz,
 gripper closure, duck xyz and heading (cos, sin), cup xyz, target xy — and the action. A small MLP
 (pure torch, L1 like ACT, action chunks of --chunk executed open-loop like the cpu preset's ACT)
 is fitted to it, then rolled out closed-loop in `ClawTabletopEnv` on held-out seeds (default
-2000.., the seeds of bench/probe_act_scratch.py) and scored with the env's own progress tracker.
+2000.., the seeds of experiments/probe_act_scratch.py) and scored with the env's own progress tracker.
 
 If this policy, which is handed the object poses exactly, cannot reach the issue's target on
 held-out layouts with 20 demos, no image policy of the same data can: the layout spread, not the
 vision stack, decides. Frames are not rendered (the camera is stubbed), so a row takes a minute or two.
 
-    OMP_NUM_THREADS=2 .venv/bin/python bench/probe_bc_privileged.py --task push_duck --demos 20 --n 20
+    OMP_NUM_THREADS=2 .venv/bin/python experiments/probe_bc_privileged.py --task push_duck --demos 20 --n 20
 """
 
 from __future__ import annotations
@@ -47,7 +48,7 @@ def record(task: str, seeds: range, layout: str) -> tuple[list[np.ndarray], list
     obs_eps, act_eps, ok = [], [], 0
     for seed in seeds:
         obs, acts = [], []
-        res = run_episode(env, seed, on_step=lambda o, a: (obs.append(scene_obs(env)), acts.append(np.asarray(a, np.float32))))
+        res = run_episode(env, seed, on_step=lambda o, a: (obs.append(scene_obs(env)), acts.append(np.asarray(a, np.float32))))  # noqa: B023  (called within this iteration)
         if res["success"]:  # claw-sim-record keeps only successful demos
             ok += 1
             obs_eps.append(np.stack(obs))

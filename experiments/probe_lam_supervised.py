@@ -5,8 +5,8 @@ from a frame pair (an easier problem than CLAW's: the target is given, no world 
 and prints R² on training pairs / held-out episodes. If this cannot rise above 0 in N steps, the
 unsupervised joint training cannot either, whatever the world model does.
 
-    OMP_NUM_THREADS=1 .venv/bin/python bench/probe_lam_supervised.py --init mimetic --speed 4
-    OMP_NUM_THREADS=1 .venv/bin/python bench/probe_lam_supervised.py --init vit --speed 4
+    OMP_NUM_THREADS=1 .venv/bin/python experiments/probe_lam_supervised.py --init mimetic --speed 4
+    OMP_NUM_THREADS=1 .venv/bin/python experiments/probe_lam_supervised.py --init vit --speed 4
 """
 
 from __future__ import annotations
