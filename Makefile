@@ -9,7 +9,7 @@ DEMO_ARGS ?=
 # built once); conftest gives each one OpenMP thread. 2 fits a 2-core machine; PYTEST_WORKERS=0 runs serially.
 PYTEST_WORKERS ?= 2
 
-.PHONY: setup demo test bench
+.PHONY: setup demo test lint results bench
 setup:
 	@bash .ci/bootstrap
 
@@ -18,6 +18,13 @@ demo: setup
 
 test: setup
 	.venv/bin/python -m pytest -q --durations=15 -n $(PYTEST_WORKERS) --dist loadfile
+
+# docs/results.md from the report files in docs/results/ (stdlib only; --check: exit 1 if stale).
+results:
+	python3 tools/results_page.py
+
+lint: setup
+	.venv/bin/ruff check .
 
 bench: setup
 	for f in bench/bench_*.py; do .venv/bin/python $$f || exit 1; done
