@@ -77,3 +77,46 @@ def permutation_test(a: list[float], b: list[float], resamples: int = PERMUTATIO
                                  n_resamples=np.inf if exact else resamples, rng=np.random.default_rng(seed))
     return {"p": float(res.pvalue), "method": "exact" if exact else "monte_carlo",
             "resamples": n_relabel if exact else resamples}
+
+
+PAIRED_POOLED = ("paired sign-flip permutation test, stratified by task: the statistic is the mean over tasks of "
+                 "each task's mean paired difference (rows evaluated on the same seeds), two-sided (exact when there "
+                 f"are at most {PERMUTATION_EXACT_LIMIT:,} sign patterns, else {PERMUTATION_RESAMPLES:,} random ones, "
+                 f"seed {PERMUTATION_SEED})")
+
+
+def paired_pooled_test(pairs: dict[str, tuple[list[float], list[float]]], resamples: int = PERMUTATION_RESAMPLES,
+                       seed: int = PERMUTATION_SEED, exact_limit: int = PERMUTATION_EXACT_LIMIT) -> dict[str, Any]:
+    """Is row a better than row b pooled over tasks? `pairs[task] = (a, b)`: the two rows' scores on
+    the same trials (the same evaluation seed and training seed at each index).
+
+    Under the null each pair's difference is as likely to have either sign, and the pairs are
+    independent, so the null distribution flips every difference's sign independently; the task
+    strata enter through the statistic, which weighs every task equally whatever its trial count:
+    sum_s mean(d_s) / S. p = share of sign patterns with |statistic| at least the observed one
+    (Monte Carlo: (1 + hits) / (1 + resamples)). Returns the pooled difference, each task's, and p."""
+    if not pairs:
+        raise ValueError("paired_pooled_test: no tasks given")
+    diffs, weights, per_task = [], [], {}
+    for task, (a, b) in pairs.items():
+        if len(a) != len(b) or not a:
+            raise ValueError(f"paired_pooled_test: task {task!r} has {len(a)} and {len(b)} scores; paired rows need "
+                             "the same non-zero number of trials, in the same order")
+        d = np.asarray(a, float) - np.asarray(b, float)
+        diffs.append(d)
+        weights.append(np.full(len(d), 1.0 / (len(pairs) * len(d))))
+        per_task[task] = float(d.mean())
+    d, w = np.concatenate(diffs), np.concatenate(weights)
+    observed = float(np.sum(w * d))
+    if not np.any(d):
+        return {"difference": 0.0, "per_task": per_task, "p": 1.0, "method": "exact", "resamples": 1}
+    exact = 2 ** len(d) <= exact_limit
+
+    def statistic(x: np.ndarray, axis: int) -> np.ndarray:
+        return np.abs(np.sum(w * x, axis=axis))
+
+    # With one sample and permutation_type="samples", SciPy flips the sign of each observation.
+    res = stats.permutation_test((d,), statistic, permutation_type="samples", vectorized=True, alternative="greater",
+                                 n_resamples=np.inf if exact else resamples, rng=np.random.default_rng(seed))
+    return {"difference": observed, "per_task": per_task, "p": float(res.pvalue),
+            "method": "exact" if exact else "monte_carlo", "resamples": 2 ** len(d) if exact else resamples}
