@@ -13,6 +13,16 @@ per-trial scores and the train / eval wall and CPU times (the CPU time is the st
 
 Everything after `--` is passed to lerobot-train (later flags win over the preset's). Results are
 appended as JSON lines to <cache>/results.jsonl.
+
+`--pretrain_videos N` gives Table 3's image oracle (issue 37) instead of scratch: N teleop episodes
+of the task recorded on seeds from `--pretrain_seed` (300000..: disjoint from the demos, every
+evaluation and play) pretrain `claw_act --policy.stage=pretrain --policy.pretrain_targets=actions`
+on their true actions for `--pretrain_steps` (cached per task, layout, N and steps), then
+`--policy.stage=finetune` (the encoder frozen, the paper's protocol) trains on the demos for
+--steps; the extra flags after `--` go to the fine-tune (e.g. `--policy.freeze_backbone=false`).
+
+    OMP_NUM_THREADS=1 .venv/bin/python experiments/probe_act_scratch.py --task push_duck --layout wide \
+        --n 100 --pretrain_videos 200 --name oracle200 --video_backend torchcodec
 """
 
 from __future__ import annotations
@@ -54,6 +64,34 @@ def run(cmd: list[str], log: Path) -> float:
     return time.perf_counter() - t
 
 
+def pretrain_oracle(args, p, cache: Path, batch: int) -> Path:
+    """Records the task videos (with their actions) and pretrains the oracle on them, once per
+    task, layout, N and steps; returns its checkpoint."""
+    seeds = range(args.pretrain_seed, args.pretrain_seed + 3 * args.pretrain_videos)  # the recorder's attempts
+    if set(seeds) & (set(range(3 * (args.demos or p.demo_episodes))) | set(range(args.eval_seed, args.eval_seed + args.n))):
+        sys.exit(f"--pretrain_seed={args.pretrain_seed}: the task videos' seeds overlap the demos or the evaluation")
+    steps = args.pretrain_steps or p.pretrain_steps
+    name = f"{args.task}_{args.layout}_videos{args.pretrain_videos}_from{args.pretrain_seed}"
+    videos, repo = cache / name, f"local/claw_task_videos_{args.task}"
+    if not (videos / "meta" / "info.json").exists():
+        t = run([str(BIN / "claw-sim-record"), f"--task={args.task}", f"--episodes={args.pretrain_videos}",
+                 f"--seed={args.pretrain_seed}", f"--repo_id={repo}", f"--root={videos}", f"--layout={args.layout}"],
+                cache / f"record_{name}.log")
+        print(f"recorded {args.pretrain_videos} task videos of {args.task} in {t:.0f} s")
+    run_dir = cache / "pretrain" / f"{name}_steps{steps}"
+    ckpt = run_dir / "train" / "checkpoints" / "last" / "pretrained_model"
+    if not ckpt.exists():
+        run_dir.mkdir(parents=True, exist_ok=True)
+        t = run([str(BIN / "lerobot-train"), "--policy.type=claw_act", "--policy.stage=pretrain",
+                 "--policy.pretrain_targets=actions", "--policy.pretrained_backbone_weights=null", *p.act_args,
+                 f"--dataset.repo_id={repo}", f"--dataset.root={videos}", f"--dataset.video_backend={args.video_backend}",
+                 f"--output_dir={run_dir / 'train'}", f"--steps={steps}", f"--batch_size={batch}", f"--save_freq={steps}",
+                 f"--log_freq={max(1, min(100, steps // 10))}", "--num_workers=0", f"--seed={args.seed}",
+                 "--policy.device=cpu", "--policy.push_to_hub=false", "--wandb.enable=false"], run_dir / "pretrain.log")
+        print(f"pretrained the oracle on {args.pretrain_videos} task videos, {steps} steps, in {t:.0f} s")
+    return ckpt
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--task", default="push_duck")
@@ -76,6 +114,9 @@ def main() -> None:
                     "(e.g. '--policy.n_action_steps=1 --policy.temporal_ensemble_coeff=0.01')")
     ap.add_argument("--video_backend", default="pyav", help="LeRobot decoder for training (pyav | torchcodec)")
     ap.add_argument("--layout", default="wide", help="claw_sim layout family of the demos and the evaluation (wide | table)")
+    ap.add_argument("--pretrain_videos", type=int, default=0, help="task episodes to pretrain the oracle on (0: scratch)")
+    ap.add_argument("--pretrain_seed", type=int, default=300_000)
+    ap.add_argument("--pretrain_steps", type=int, default=None, help="default: the preset's pretrain_steps")
     ap.add_argument("extra", nargs="*", help="extra lerobot-train flags (after --)")
     args = ap.parse_args()
 
@@ -100,11 +141,14 @@ def main() -> None:
     out.mkdir(parents=True)
     policy = ["--policy.type=claw_act", "--policy.stage=scratch", "--policy.pretrained_backbone_weights=null",
               *(p.act_args if args.base == "preset" else ()), *args.extra]
-    train = [str(BIN / "lerobot-train"), *policy, f"--dataset.repo_id={repo}", f"--dataset.root={data}",
-             f"--dataset.video_backend={args.video_backend}", f"--output_dir={out / 'train'}", f"--steps={steps}",
-             f"--batch_size={batch}", f"--save_freq={steps}", f"--log_freq={max(1, min(100, steps // 10))}",
-             "--num_workers=0", f"--seed={args.seed}", "--policy.device=cpu", "--policy.push_to_hub=false",
-             "--wandb.enable=false"]
+    common = [f"--dataset.repo_id={repo}", f"--dataset.root={data}", f"--dataset.video_backend={args.video_backend}",
+              f"--output_dir={out / 'train'}", f"--steps={steps}", f"--batch_size={batch}", f"--save_freq={steps}",
+              f"--log_freq={max(1, min(100, steps // 10))}", "--num_workers=0", f"--seed={args.seed}",
+              "--policy.device=cpu", "--policy.push_to_hub=false", "--wandb.enable=false"]
+    train = [str(BIN / "lerobot-train"), *policy, *common]
+    if args.pretrain_videos:
+        pre_ckpt = pretrain_oracle(args, p, cache, batch)
+        train = [str(BIN / "lerobot-train"), f"--policy.path={pre_ckpt}", "--policy.stage=finetune", *args.extra, *common]
     if args.from_run:
         src = cache / "runs" / f"{args.task}_{args.from_run}"
         ckpt = src / "train" / "checkpoints" / "last" / "pretrained_model"
@@ -127,7 +171,8 @@ def main() -> None:
     sem = sd / math.sqrt(n)
     row = {"task": args.task, "name": args.name, "steps": steps, "batch": batch, "extra": args.extra,
            "base": args.base, "layout": args.layout, "video_backend": args.video_backend, "from_run": args.from_run, "eval_args": args.eval_args, "mean": mean, "sd": sd, "sem": sem, "n": n, "scores": scores,
-           "eval_seed": args.eval_seed, "train_s": round(t_train, 1), "eval_s": round(t_eval, 1),
+           "eval_seed": args.eval_seed, "pretrain_videos": args.pretrain_videos,
+           "pretrain_steps": (args.pretrain_steps or p.pretrain_steps) if args.pretrain_videos else None, "train_s": round(t_train, 1), "eval_s": round(t_eval, 1),
            "train_cpu_s": round(CPU_S["train"], 1), "eval_cpu_s": round(CPU_S["eval"], 1),
            "command": " ".join(["experiments/probe_act_scratch.py", *sys.argv[1:]])}
     with open(cache / "results.jsonl", "a") as fh:
