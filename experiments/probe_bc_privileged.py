@@ -218,6 +218,18 @@ def summary(scores: list[float]) -> dict:
     return {"mean": round(float(np.mean(scores)), 3), "sem": round(sem, 3), "n": len(scores)}
 
 
+def fine_tunes(prefix: str, pre: nn.Module, arms: list[str], x, y, args) -> dict[str, nn.Module]:
+    """`<prefix>_frozen` and `<prefix>_unfrozen` from a pretrained net: its trunk under a fresh head,
+    frozen or fine-tuned at `--finetune_lr_scale` times the head's learning rate."""
+    out = {}
+    for variant, kw in (("frozen", {"freeze_trunk": True}),
+                        ("unfrozen", {"fresh_head": True, "trunk_lr": 1e-3 * args.finetune_lr_scale})):
+        if f"{prefix}_{variant}" in arms:
+            out[f"{prefix}_{variant}"] = train(x, y, args.steps, args.hidden, args.seed, head_layers=args.head_layers,
+                                               net=copy.deepcopy(pre), norm=pre.norm[:2], **kw)
+    return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--task", default="push_duck")
@@ -276,24 +288,14 @@ def main() -> None:
         nets["scratch"] = train(x, y, args.steps, args.hidden, args.seed, head_layers=args.head_layers)
     if {"oracle_frozen", "oracle_whole", "oracle_unfrozen"} & set(arms):
         pre = train(px, py, args.pretrain_steps, args.hidden, args.seed, head_layers=args.head_layers)
-        if "oracle_frozen" in arms:
-            nets["oracle_frozen"] = train(x, y, args.steps, args.hidden, args.seed, head_layers=args.head_layers, net=copy.deepcopy(pre), norm=pre.norm[:2],
-                                          freeze_trunk=True)
-        if "oracle_unfrozen" in arms:
-            nets["oracle_unfrozen"] = train(x, y, args.steps, args.hidden, args.seed, head_layers=args.head_layers, net=copy.deepcopy(pre), norm=pre.norm[:2],
-                                            fresh_head=True, trunk_lr=1e-3 * args.finetune_lr_scale)
+        nets.update(fine_tunes("oracle", pre, arms, x, y, args))
         if "oracle_whole" in arms:
             nets["oracle_whole"] = train(x, y, args.steps, args.hidden, args.seed, head_layers=args.head_layers, net=copy.deepcopy(pre), norm=pre.norm,
                                          lr=1e-3 * args.finetune_lr_scale)
     if {"proxy_frozen", "proxy_unfrozen"} & set(arms):
         pz = proxy_latents(py, args.proxy_dim, args.proxy_r2, args.seed)
         pre_z = train(px, pz, args.pretrain_steps, args.hidden, args.seed, head_layers=args.head_layers)
-        if "proxy_frozen" in arms:
-            nets["proxy_frozen"] = train(x, y, args.steps, args.hidden, args.seed, head_layers=args.head_layers, net=copy.deepcopy(pre_z), norm=pre_z.norm[:2],
-                                         freeze_trunk=True)
-        if "proxy_unfrozen" in arms:
-            nets["proxy_unfrozen"] = train(x, y, args.steps, args.hidden, args.seed, head_layers=args.head_layers, net=copy.deepcopy(pre_z), norm=pre_z.norm[:2],
-                                           fresh_head=True, trunk_lr=1e-3 * args.finetune_lr_scale)
+        nets.update(fine_tunes("proxy", pre_z, arms, x, y, args))
     t3 = time.time()
     scores = {arm: evaluate(net, args.task, held_seeds, args.chunk, execute, args.layout) for arm, net in nets.items()}
     t4 = time.time()
