@@ -27,7 +27,7 @@ One invocation evaluates every arm on the same held-out seeds (paired):
   learning rate (whole-policy transfer, possible because the action space matches);
 - `proxy_frozen`: pretrained on stand-in latents, a fixed random linear map of each action to
   `--proxy_dim` dims plus Gaussian noise scaled so a linear probe of the action from the latent has
-  R^2 = `--proxy_r2` (1: perfect latents in another space; CLAW's held-out probe sits near 0.5),
+  R^2 = `--proxy_r2` (1: perfect latents in another space; where CLAW's probe sits: docs/log/2026-12-22-probe-folds-act-32px.md),
   then frozen and fine-tuned like `oracle_frozen`;
 - `oracle_unfrozen`, `proxy_unfrozen`: the trunk kept under a fresh head and fine-tuned too, at
   `--finetune_lr_scale` times the head's learning rate (the reported variant beside the frozen one;
