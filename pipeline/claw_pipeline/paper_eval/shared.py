@@ -48,6 +48,22 @@ def refuse_flags(cfg, names, table: int, hint: str = "") -> None:
         raise UsageError(f"{', '.join(given)}: not a setting of --table={table} (Table 7's{hint}); drop it")
 
 
+def load_preset(get_preset, name: str):
+    """`get_preset(name)`, with an unknown name a usage error rather than a traceback."""
+    try:
+        return get_preset(name)
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
+
+
+def select_envs(given, known) -> list[str]:
+    """`--envs`: a non-empty subset of the table's environments, each once (default: all of them)."""
+    envs = list(given) if given else list(known)
+    if any(e not in known for e in envs) or len(set(envs)) != len(envs):
+        raise UsageError(f"--envs={envs}: give a non-empty subset of {list(known)}, each once")
+    return envs
+
+
 def require_positive(preset, names) -> None:
     """Every named size of the resolved preset is at least 1, or the flag that set it is a usage error."""
     for name in names:

@@ -18,6 +18,7 @@ from claw_pipeline.common.reports import dataset_summary
 from claw_pipeline.common.stages import Stage, cli
 from claw_pipeline.paper_eval.shared import (
     UsageError,
+    load_preset,
     record_command,
     refuse_flags,
     require_positive,
@@ -56,10 +57,7 @@ def lookup_key(task: str) -> str:
 
 
 def resolve(cfg) -> Table1Preset:
-    try:
-        p = get_table1_preset(cfg.preset)
-    except ValueError as exc:
-        raise UsageError(str(exc)) from None
+    p = load_preset(get_table1_preset, cfg.preset)
     refuse_flags(cfg, ("baseline_seeds",), 1, hint="; Table 1 trains every row on --seeds")
     p = p.with_overrides(train_episodes=cfg.train_episodes, crafter_train_episodes=cfg.crafter_train_episodes,
                          eval_episodes=cfg.eval_episodes, claw_steps=cfg.claw_steps, batch_size=cfg.batch_size,

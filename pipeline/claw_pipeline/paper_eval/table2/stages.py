@@ -18,9 +18,11 @@ from claw_pipeline.common.stages import Stage, cli
 from claw_pipeline.paper_eval.shared import (
     UsageError,
     lam_run_flags,
+    load_preset,
     record_command,
     refuse_flags,
     require_positive,
+    select_envs,
     train_options,
 )
 from claw_pipeline.paper_eval.table2.presets import (
@@ -40,14 +42,8 @@ NOT_FLAGS = ("eval_episodes", "num_samples", "baseline_seeds")  # Table 7's flag
 
 def resolve(cfg) -> Table2Preset:
     """The preset with the command line's overrides, checked (`cfg` is a PaperEvalConfig)."""
-    try:
-        p = get_table2_preset(cfg.preset)
-    except ValueError as exc:
-        raise UsageError(str(exc)) from None
-    envs = cfg.envs or list(TABLE2_ENVS)
-    bad = [e for e in envs if e not in TABLE2_ENVS]
-    if bad or len(set(envs)) != len(envs):
-        raise UsageError(f"--envs={envs}: give a non-empty subset of {list(TABLE2_ENVS)}, each once")
+    p = load_preset(get_table2_preset, cfg.preset)
+    select_envs(cfg.envs, TABLE2_ENVS)
     refuse_flags(cfg, NOT_FLAGS, 2)
     seeds = list(cfg.seeds) if cfg.seeds else None
     if seeds is not None and len(seeds) != 1:

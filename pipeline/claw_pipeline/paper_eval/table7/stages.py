@@ -19,8 +19,10 @@ from claw_pipeline.common.stages import Stage, cli
 from claw_pipeline.paper_eval.shared import (
     UsageError,
     lam_run_flags,
+    load_preset,
     record_command,
     require_positive,
+    select_envs,
     train_options,
 )
 from claw_pipeline.paper_eval.table7.presets import (
@@ -39,14 +41,8 @@ TITLE = "controllability: PSNR and ΔPSNR (Crafter, Procgen Climber / Jumper / N
 
 def resolve(cfg) -> Table7Preset:
     """The preset with the command line's overrides, checked (`cfg` is a PaperEvalConfig)."""
-    try:
-        p = get_table7_preset(cfg.preset)
-    except ValueError as exc:
-        raise UsageError(str(exc)) from None
-    envs = cfg.envs or list(TABLE7_ENVS)
-    bad = [e for e in envs if e not in TABLE7_ENVS]
-    if bad or len(set(envs)) != len(envs):
-        raise UsageError(f"--envs={envs}: give a non-empty subset of {list(TABLE7_ENVS)}, each once")
+    p = load_preset(get_table7_preset, cfg.preset)
+    select_envs(cfg.envs, TABLE7_ENVS)
     p = p.with_overrides(train_episodes=cfg.train_episodes, crafter_train_episodes=cfg.crafter_train_episodes,
                          eval_episodes=cfg.eval_episodes, claw_steps=cfg.claw_steps, batch_size=cfg.batch_size,
                          num_samples=cfg.num_samples, device=cfg.device, jobs=cfg.jobs,
