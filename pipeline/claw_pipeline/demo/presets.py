@@ -10,8 +10,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
 
-TASKS = ("push_duck", "cover_duck", "push_and_cover_duck")
-TASK_TITLES = {"push_duck": "Push", "cover_duck": "Cover", "push_and_cover_duck": "Push-Cover"}
+from claw_pipeline.common.recipes import CPU_ACT, CPU_CLAW_ARGS, QUICK_CLAW_ARGS, TASK_TITLES, TASKS, TINY_ACT
+
+__all__ = ["TASKS", "TASK_TITLES", "Preset", "PRESETS", "get_preset"]
 
 
 @dataclass(frozen=True)
@@ -60,46 +61,6 @@ class Preset:
         return replace(self, **{k: v for k, v in kwargs.items() if v is not None})
 
 
-# ACT shrunk so that a step costs tens of milliseconds on a CPU core: one encoder/VAE layer, width
-# 64, chunks of 10. ResNet-18 stays (LeRobot's ACT only takes resnet backbones); that is most of the
-# parameters, and fine-tuning freezes it anyway.
-_TINY_ACT = (
-    "--policy.dim_model=64",
-    "--policy.dim_feedforward=128",
-    "--policy.n_heads=4",
-    "--policy.n_encoder_layers=1",
-    "--policy.n_decoder_layers=1",
-    "--policy.n_vae_encoder_layers=1",
-    "--policy.chunk_size=10",
-    "--policy.n_action_steps=10",
-)
-
-# The cpu preset's ACT: the tiny one cut after ResNet-18's layer2, twice as wide (the width is what
-# let scratch learn Cover), channels-last images and a 32-px backbone input (cheaper steps, the same
-# learning). Measured in docs/log/2026-12-16-act-scratch.md, docs/log/2026-12-17-claw-act-speed.md
-# and docs/log/2026-12-22-act-32px-backbone.md; datasets and env stay at 64 px.
-_CPU_ACT = (
-    "--policy.dim_model=128",
-    "--policy.dim_feedforward=512",
-    *(a for a in _TINY_ACT if not a.startswith(("--policy.dim_model=", "--policy.dim_feedforward="))),
-    "--policy.backbone_layer=layer2",
-    "--policy.channels_last=true",
-    "--policy.backbone_image_size=32",
-)
-
-# The options that made the latents carry motion and steer the world model at CPU scale, each a flag
-# whose default is the paper's (docs/reference/model.md; measured in
-# docs/log/2026-12-16-latent-action-recipe.md).
-_LATENT_ACTION_RECIPE = (
-    "--policy.frame_stride=3",
-    "--policy.lam_tokens=fusion",
-    "--policy.lam_latent_norm=batch_l2",
-    "--policy.wm_action_conditioning=adaln",
-    "--policy.diffusion_target=residual",
-    "--policy.prediction=v",
-    "--policy.lam_shift=2",
-)
-
 PRESETS: dict[str, Preset] = {
     "quick": Preset(
         name="quick",
@@ -112,15 +73,12 @@ PRESETS: dict[str, Preset] = {
         claw_steps=4,
         claw_batch_size=4,
         claw_num_workers=1,  # the cpu preset's data path, so CI runs it
-        # The small preset shrunk further: the point is that every stage runs, not what it learns.
-        claw_args=("--policy.preset=small", "--policy.lam_dim=32", "--policy.lam_depth=1", "--policy.lam_heads=2",
-                   "--policy.wm_dim=32", "--policy.wm_depth=2", "--policy.wm_heads=2", "--policy.num_sampling_steps=4",
-                   "--policy.diagnostics_freq=0", *_LATENT_ACTION_RECIPE, "--policy.lam_shift_start_step=2"),
+        claw_args=QUICK_CLAW_ARGS,
         pretrain_steps=4,
         finetune_steps=4,
         scratch_steps=4,
         act_batch_size=4,
-        act_args=_TINY_ACT,
+        act_args=TINY_ACT,
         viz_horizon=4,
         viz_sampling_steps=4,
         # Child start-up (imports) dominates these tiny stages; two at once use both cores.
@@ -136,21 +94,14 @@ PRESETS: dict[str, Preset] = {
         eval_episodes=20,  # at least 20 trials per cell
         eval_batch_size=5,
         eval_episode_length=None,
-        # The small preset shrunk to 16x16 frames with a short-run optimiser, plus the latent-action
-        # recipe above; batch 48 for 3,000 steps with one DataLoader worker: the best action probe
+        # CLAW's CPU recipe (claw_pipeline.common.recipes); batch 48 for 3,000 steps with one DataLoader worker: the best action probe
         # for the stage's wall time (docs/log/2026-12-12-model-learning.md,
         # docs/log/2026-12-17-probe-gap-act-width.md sections 10-12,
         # docs/log/2026-12-18-batch48-zonly-decoder.md section 13).
         claw_steps=3000,
         claw_batch_size=48,
         claw_num_workers=1,
-        claw_args=("--policy.preset=small", "--policy.image_size=16", "--policy.lam_dim=48", "--policy.lam_depth=2",
-                   "--policy.wm_dim=64", "--policy.wm_depth=2", "--policy.num_action_tokens=2",
-                   "--policy.optimizer_lr=2e-3", "--policy.optimizer_betas=[0.9,0.99]",
-                   "--policy.num_sampling_steps=20", *_LATENT_ACTION_RECIPE,
-                   # The LAM's view is shifted once the world model uses z at all
-                   # (docs/log/2026-12-16-latent-action-recipe.md).
-                   "--policy.lam_shift_start_step=500"),
+        claw_args=CPU_CLAW_ARGS,
         # Enough ACT steps for scratch to learn Push and Push-and-Cover from 20 demos on the table
         # layouts, and no more: the demo's wall time is mostly these stages
         # (docs/log/2026-12-16-act-scratch.md, docs/log/2026-12-22-probe-folds-act-32px.md section 12).
@@ -158,7 +109,7 @@ PRESETS: dict[str, Preset] = {
         finetune_steps=1000,
         scratch_steps=1000,
         act_batch_size=16,
-        act_args=_CPU_ACT,
+        act_args=CPU_ACT,
         viz_horizon=8,
         viz_sampling_steps=None,
         jobs=2,
