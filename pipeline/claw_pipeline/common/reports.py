@@ -70,3 +70,21 @@ def dataset_summary(root: Path) -> dict[str, Any]:
         if seeds:
             out["seeds"] = f"{min(seeds)}-{max(seeds)}"
     return out
+
+
+def read_progress_scores(eval_info_path: Path) -> list[float]:
+    """Per-trial progress scores from one lerobot-eval `eval_info.json` (one task)."""
+    path = Path(eval_info_path)
+    if not path.is_file():
+        raise FileNotFoundError(f"{path} is missing: the lerobot-eval stage did not write its eval_info.json")
+    info = json.loads(path.read_text())
+    scores: list[float] = []
+    if "per_task" in info:  # lerobot 0.6 layout
+        for task in info["per_task"]:
+            metrics = task.get("metrics", {})
+            scores.extend(metrics.get("progress", metrics.get("sum_rewards", [])))
+    elif "per_episode" in info:  # older single-env layout
+        scores = [ep.get("progress", ep["sum_reward"]) for ep in info["per_episode"]]
+    if not scores:
+        raise ValueError(f"{path} holds no per-episode results (keys: {sorted(info)})")
+    return [float(s) for s in scores]

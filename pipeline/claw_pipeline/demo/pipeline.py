@@ -7,6 +7,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from claw_pipeline.common.checks import CKPT, ckpt_check, dataset_check, json_check
+from claw_pipeline.common.datasets import merge_command, same_robot_type
 from claw_pipeline.common.stages import Stage, cli
 from claw_pipeline.demo.report import read_progress_scores
 
@@ -89,10 +90,7 @@ class Pipeline:
                 *self.p.extra_record_args]
 
     def _merge(self, out: tuple[str, Path], sources: list[tuple[str, Path]]) -> list[str]:
-        repos = ",".join(r for r, _ in sources)
-        roots = ",".join(str(r) for _, r in sources)
-        return [cli("lerobot-edit-dataset"), f"--new_repo_id={out[0]}", f"--new_root={out[1]}",
-                "--operation.type=merge", f"--operation.repo_ids=[{repos}]", f"--operation.roots=[{roots}]"]
+        return merge_command(out, sources)
 
     def _remove_feature(self, src: tuple[str, Path], out: tuple[str, Path], feature: str) -> list[str]:
         return [cli("lerobot-edit-dataset"), f"--repo_id={src[0]}", f"--root={src[1]}", f"--new_repo_id={out[0]}",
@@ -143,7 +141,7 @@ class Pipeline:
             s.append(Stage(play_stage, "merge robot + hand play", self.merged[1],
                            self._merge(self.merged, list(self.play.values())),
                            check=dataset_check(self.merged[1]), deps=tuple(f"record_play_{e}" for e in self.play),
-                           before=lambda: _same_robot_type([r for _, r in self.play.values()], "claw_tabletop_play")))
+                           before=lambda: same_robot_type([r for _, r in self.play.values()], "claw_tabletop_play")))
         if p.probe_play_episodes:
             # Seeds from 900,000: far from the training play (100,000 / 200,000 + episodes), the demos
             # (from 0) and lerobot-eval (from 1000), so the probe scores layouts nothing was trained on.
@@ -280,7 +278,7 @@ class Pipeline:
                        self._merge(self.merged_actions, sources),
                        check=dataset_check(self.merged_actions[1], needs=("action",)),
                        deps=tuple(f"strip_state_{e}" for e in self.play),
-                       before=lambda: _same_robot_type([r for _, r in sources], "claw_tabletop_play")))
+                       before=lambda: same_robot_type([r for _, r in sources], "claw_tabletop_play")))
         return s
 
     def paths(self) -> dict[str, str]:
@@ -308,18 +306,6 @@ class Pipeline:
             out["rerun recording"] = self.rrd
         out["logs"] = self.root / "logs"
         return {k: str(v) for k, v in out.items()}
-
-
-def _same_robot_type(roots: list[Path], name: str) -> None:
-    """LeRobot's merge refuses datasets whose `robot_type` differs, and claw-sim-record tags play with
-    its embodiment (ur5e / hand). Play is image-only, so the tag is only a label: give both one name
-    (the embodiment stays in each episode's task text `play <embodiment>`)."""
-    infos = [Path(r) / "meta" / "info.json" for r in roots]
-    metas = [json.loads(p.read_text()) for p in infos]
-    if len({m.get("robot_type") for m in metas}) > 1:
-        for path, meta in zip(infos, metas, strict=True):
-            meta["robot_type"] = name
-            path.write_text(json.dumps(meta, indent=4))
 
 
 def _probe_check(path: Path):

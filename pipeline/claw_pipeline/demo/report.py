@@ -16,7 +16,7 @@ import math
 from pathlib import Path
 from typing import Any
 
-from claw_pipeline.common.reports import write_report_files
+from claw_pipeline.common.reports import read_progress_scores, write_report_files
 from claw_pipeline.common.stats import PERMUTATION, WELCH, permutation_test, score_summary, welch_t_test
 from claw_pipeline.demo.presets import TASK_TITLES
 
@@ -30,24 +30,6 @@ ROW_TITLES = {"scratch": "Scratch", "claw_act": "claw_act (CLAW-pretrained)",
 PROBE_KEYS = ("action_probe", "pixel_anchor", "leakage_probe")
 # Headline meters of the main claw-diagnose run, repeated beside the action probe.
 HEADLINE = ("delta_psnr", "latent_effective_rank", "leakage_psnr")
-
-
-def read_progress_scores(eval_info_path: Path) -> list[float]:
-    """Per-trial progress scores from one lerobot-eval `eval_info.json` (one task)."""
-    path = Path(eval_info_path)
-    if not path.is_file():
-        raise FileNotFoundError(f"{path} is missing: the lerobot-eval stage did not write its eval_info.json")
-    info = json.loads(path.read_text())
-    scores: list[float] = []
-    if "per_task" in info:  # lerobot 0.6 layout
-        for task in info["per_task"]:
-            metrics = task.get("metrics", {})
-            scores.extend(metrics.get("progress", metrics.get("sum_rewards", [])))
-    elif "per_episode" in info:  # older single-env layout
-        scores = [ep.get("progress", ep["sum_reward"]) for ep in info["per_episode"]]
-    if not scores:
-        raise ValueError(f"{path} holds no per-episode results (keys: {sorted(info)})")
-    return [float(s) for s in scores]
 
 
 def compare_to_scratch(table: dict[str, dict[str, dict[str, Any]]]) -> dict[str, dict[str, dict[str, Any]]]:

@@ -6,10 +6,13 @@
     claw-paper-eval --table=7 --preset=quick --envs=procgen_jumper --output_dir=/tmp/t7j
     claw-paper-eval --table=1 --preset=quick --envs=greedy_wood --output_dir=/tmp/t1  # latent BC + lookup
     claw-paper-eval --table=2 --preset=quick --envs=procgen_jumper --output_dir=/tmp/t2j  # visual planning
+    claw-paper-eval --table=3 --preset=quick --envs=push_duck --output_dir=/tmp/t3  # latent-action pretraining
 
 Each table lives in its own package (`TABLES` below: `table7/` for Table 7, `table1/` for Table 1:
 latent BC + nearest-neighbour lookup success of Random / LAPO / AdaWorld / CLAW, `table2/` for
-Table 2: LAPO / AdaWorld / CLAW / random-plan success rates of claw-plan), each with `stages.py`
+Table 2: LAPO / AdaWorld / CLAW / random-plan success rates of claw-plan, `table3/` for Table 3:
+ACT pretrained on each LAM's latents of action-free task videos, fine-tuned on K labelled demos,
+against Scratch and the true-action Oracle), each with `stages.py`
 (the config → a stage list of public commands (claw-record-env, lerobot-train, claw-diagnose, ...)),
 `presets.py` (the sizes) and `report.py` (the finished stages → `report.md` / `report.json` in the
 paper's layout with the paper's figures beside ours). Every stage runs through the common `StageRunner`: rerun the same command to resume
@@ -28,7 +31,7 @@ from lerobot.configs import parser
 
 from claw_pipeline.common.reports import provenance, write_report_files
 from claw_pipeline.common.stages import StageFailed, StageRunner, expand_bare_flags
-from claw_pipeline.paper_eval.shared import UsageError, check_run_file
+from claw_pipeline.paper_eval.shared import UsageError, check_run_file, refuse_flags
 
 # The tables claw-paper-eval runs: number → (module, what it measures). A module has `TITLE` and a
 # `Pipeline(cfg)` with `root`, `p` (its preset: `name`, `jobs`, `device`), `stages()`, `settings()`
@@ -38,14 +41,17 @@ TABLES = {
     7: ("claw_pipeline.paper_eval.table7.stages", "controllability: PSNR and ΔPSNR (Crafter, Procgen Climber / Jumper / Ninja)"),
     1: ("claw_pipeline.paper_eval.table1.stages", "latent BC + nearest-neighbour action lookup (Crafter, OGBench Scene)"),
     2: ("claw_pipeline.paper_eval.table2.stages", "visual planning with MPC-CEM (Crafter, Procgen Jumper / Climber / Ninja)"),
+    3: ("claw_pipeline.paper_eval.table3.stages", "latent-action pretraining of ACT on the UR5 tasks (Push, Cover, Push-Cover)"),
 }
+# Flags only one table has: any other table refuses them rather than ignoring them.
+TABLE_ONLY_FLAGS = {3: ("task_videos", "demo_counts", "pretrain_steps", "finetune_steps")}
 NOT_YET = {
 }
 
 
 @dataclass
 class PaperEvalConfig:
-    # Which paper table (see TABLES): 7 (controllability).
+    # Which paper table (see TABLES): 1, 2, 3 or 7.
     table: int | None = None
     # Size preset: quick (smoke test) | cpu (≤ 60 min on 2 cores) | gpu (the paper's data sizes).
     preset: str = "cpu"
@@ -70,6 +76,13 @@ class PaperEvalConfig:
     lookup_episodes: int | None = None
     # Table 1 only: latent BC training steps (claw_latent_bc) per row, task and seed.
     bc_steps: int | None = None
+    # Table 3 only: action-free expert videos per task (ACT's pretraining data), the numbers K of
+    # labelled demos per task (the largest is the table's, all are the curve's: `--demo_counts=5,10,20`),
+    # ACT's pretraining steps, and the fine-tuning steps (Scratch trains as many).
+    task_videos: int | None = None
+    demo_counts: list[int] | None = None
+    pretrain_steps: int | None = None
+    finetune_steps: int | None = None
     # Stage names to run again even if they finished.
     redo: list[str] = field(default_factory=list)
     verbose: bool = False
@@ -85,6 +98,9 @@ def build_pipeline(cfg: PaperEvalConfig):
                          f"Implemented: {', '.join(f'--table={t} ({d})' for t, (_, d) in TABLES.items())}")
     if cfg.table not in TABLES:
         raise UsageError(f"--table={cfg.table} is not a table claw-paper-eval runs; choose one of {sorted(TABLES)}")
+    for table, names in TABLE_ONLY_FLAGS.items():
+        if cfg.table != table:
+            refuse_flags(cfg, names, cfg.table, hint=f" (a Table {table} flag)")
     return importlib.import_module(TABLES[cfg.table][0]).Pipeline(cfg)
 
 
@@ -126,12 +142,13 @@ def _main(cfg: PaperEvalConfig) -> None:
         raise SystemExit(f"claw-paper-eval: stage failed\n{exc}\nFix the cause and rerun the same command to resume.") from None
 
 
-def _bracket_envs(argv: list[str]) -> list[str]:
-    """`--envs=a,b` → `--envs=[a,b]` (draccus wants a list literal)."""
+def _bracket_lists(argv: list[str]) -> list[str]:
+    """`--envs=a,b` → `--envs=[a,b]`, the same for `--demo_counts` (draccus wants a list literal)."""
     out = []
     for a in argv:
-        if a.startswith("--envs=") and not a[len("--envs="):].startswith("["):
-            a = f"--envs=[{a[len('--envs='):]}]"
+        for name in ("--envs=", "--demo_counts="):
+            if a.startswith(name) and not a[len(name):].startswith("["):
+                a = f"{name}[{a[len(name):]}]"
         out.append(a)
     return out
 
@@ -139,7 +156,7 @@ def _bracket_envs(argv: list[str]) -> list[str]:
 def main(argv: list[str] | None = None) -> None:
     """Console script `claw-paper-eval`; bare boolean flags (`--dry_run`) are accepted as `--dry_run=true`."""
     args = sys.argv[1:] if argv is None else list(argv)
-    sys.argv = [sys.argv[0], *_bracket_envs(expand_bare_flags(args, ("dry_run", "verbose")))]
+    sys.argv = [sys.argv[0], *_bracket_lists(expand_bare_flags(args, ("dry_run", "verbose")))]
     _main()
 
 

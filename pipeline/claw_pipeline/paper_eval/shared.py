@@ -45,7 +45,7 @@ def refuse_flags(cfg, names, table: int, hint: str = "") -> None:
     """Flags of other tables that this one has no use for are a usage error, not silently ignored."""
     given = [f"--{n}" for n in names if getattr(cfg, n, None) is not None]
     if given:
-        raise UsageError(f"{', '.join(given)}: not a setting of --table={table} (Table 7's{hint}); drop it")
+        raise UsageError(f"{', '.join(given)}: not a setting of --table={table}{hint}; drop it")
 
 
 def load_preset(get_preset, name: str):
