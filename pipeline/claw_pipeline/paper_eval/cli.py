@@ -53,7 +53,7 @@ NOT_YET = {
 class PaperEvalConfig:
     # Which paper table (see TABLES): 1, 2, 3 or 7.
     table: int | None = None
-    # Size preset: quick (smoke test) | cpu (≤ 60 min on 2 cores) | gpu (the paper's data sizes).
+    # Size preset: quick (smoke test) | cpu (sized for 2 CPU cores) | gpu (the paper's data sizes).
     preset: str = "cpu"
     # Where everything goes (datasets/, train/, diagnostics/, logs/, report.md, report.json).
     output_dir: Path = Path("outputs/claw-paper-eval")

@@ -2,7 +2,7 @@
 UR5 tasks of the MuJoCo replica.
 
 `quick` is the test-suite smoke run (every row and stage, a few minutes, numbers meaningless), `cpu`
-is the 2-core recipe (the regime of docs/reference/table3.md: `wide` layouts, 200 action-free task
+is the 2-core recipe (the regime of docs/reference/claw-paper-eval.md, "Table 3": `wide` layouts, 200 action-free task
 videos per task, K = 20 labelled demos, the data-efficiency curve on Push), `gpu` gives every row the
 full treatment (three training seeds, every task on the curve, the paper-sized CLAW, an ImageNet
 ResNet-18). Every size can be overridden from the command line (`PaperEvalConfig`).
