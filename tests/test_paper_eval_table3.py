@@ -55,7 +55,7 @@ def test_quick_table3_has_every_row_test_and_the_curve(quick_run):
     # Every row is evaluated on the same seeds (paired), on the wide layouts.
     for log in (out / "logs").glob("eval_*.log"):
         marker = json.loads((out / ".stages" / f"{log.stem}.json").read_text())
-        assert "--seed=2000" in marker["command"] and "--env.layout=wide" in marker["command"]
+        assert "--seed=5000" in marker["command"] and "--env.layout=wide" in marker["command"]
 
 
 @pytest.mark.slow
@@ -93,8 +93,10 @@ def test_bad_table3_flags_are_clear_errors(tmp_path):
         ([*CMD, "--bc_steps=3"], "--bc_steps: not a setting of --table=3"),
         (["claw-paper-eval", "--table=7", "--preset=quick", "--task_videos=5"], "--task_videos: not a setting of --table=7"),
         ([*CMD, "--demo_counts=5,5"], "distinct numbers of demos"),
-        # 700 demos may use seeds up to 2,099: into the quick evaluation's 2,000 and 2,001.
-        ([*CMD, "--demo_counts=700"], "labelled demos and evaluation on 2000..2001"),
+        # 1,700 demos may use seeds up to 5,099: into the quick evaluation's 5,000 and 5,001.
+        ([*CMD, "--demo_counts=1700"], "labelled demos and evaluation on 5000..5001"),
+        ([*CMD, "--rows=claw,oracle"], "with scratch in it"),
+        ([*CMD, "--rows=scratch,lapo"], "give a subset of"),
     ]
     for args, message in cases:
         proc = run_cli([*args, f"--output_dir={tmp_path / 'x'}"], check=False, timeout=900)
@@ -105,7 +107,7 @@ def test_bad_table3_flags_are_clear_errors(tmp_path):
 def _config(out: Path, **kw) -> SimpleNamespace:
     fields = dict(table=3, preset="quick", output_dir=out, envs=[TASK], task_videos=None, demo_counts=None,
                   pretrain_steps=None, finetune_steps=None, eval_episodes=None, claw_steps=None, batch_size=None,
-                  seeds=None, baseline_seeds=None, device=None, jobs=None, train_episodes=None,
+                  seeds=None, baseline_seeds=None, device=None, jobs=None, train_episodes=None, rows=[],
                   crafter_train_episodes=None, num_samples=None, problems=None, lookup_episodes=None, bc_steps=None)
     return SimpleNamespace(**{**fields, **kw})
 

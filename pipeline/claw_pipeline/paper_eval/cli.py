@@ -44,7 +44,7 @@ TABLES = {
     3: ("claw_pipeline.paper_eval.table3.stages", "latent-action pretraining of ACT on the UR5 tasks (Push, Cover, Push-Cover)"),
 }
 # Flags only one table has: any other table refuses them rather than ignoring them.
-TABLE_ONLY_FLAGS = {3: ("task_videos", "demo_counts", "pretrain_steps", "finetune_steps")}
+TABLE_ONLY_FLAGS = {3: ("task_videos", "demo_counts", "pretrain_steps", "finetune_steps", "rows")}
 NOT_YET = {
 }
 
@@ -83,6 +83,9 @@ class PaperEvalConfig:
     demo_counts: list[int] | None = None
     pretrain_steps: int | None = None
     finetune_steps: int | None = None
+    # Table 3 only: the rows to run (default, empty: all of them; Scratch is always one), e.g.
+    # `--rows=scratch,claw,oracle`. More rows into the same folder add to the run.
+    rows: list[str] = field(default_factory=list)
     # Stage names to run again even if they finished.
     redo: list[str] = field(default_factory=list)
     verbose: bool = False
@@ -143,10 +146,10 @@ def _main(cfg: PaperEvalConfig) -> None:
 
 
 def _bracket_lists(argv: list[str]) -> list[str]:
-    """`--envs=a,b` → `--envs=[a,b]`, the same for `--demo_counts` (draccus wants a list literal)."""
+    """`--envs=a,b` → `--envs=[a,b]`, the same for `--demo_counts` and `--rows` (draccus wants a list literal)."""
     out = []
     for a in argv:
-        for name in ("--envs=", "--demo_counts="):
+        for name in ("--envs=", "--demo_counts=", "--rows="):
             if a.startswith(name) and not a[len(name):].startswith("["):
                 a = f"{name}[{a[len(name):]}]"
         out.append(a)

@@ -43,7 +43,7 @@ class UsageError(ValueError):
 
 def refuse_flags(cfg, names, table: int, hint: str = "") -> None:
     """Flags of other tables that this one has no use for are a usage error, not silently ignored."""
-    given = [f"--{n}" for n in names if getattr(cfg, n, None) is not None]
+    given = [f"--{n}" for n in names if getattr(cfg, n, None) not in (None, [])]
     if given:
         raise UsageError(f"{', '.join(given)}: not a setting of --table={table}{hint}; drop it")
 

@@ -42,12 +42,13 @@ UNFROZEN_ROWS = ("claw", "oracle")
 # Seeds of everything recorded or evaluated, one range per kind so no two kinds share a layout:
 # training play from 100,000 (arm) and 200,000 (hand), as claw-demo; the action-free task videos
 # from 300,000; the labelled demos from 0 (claw-sim-record's default; a failed demo's seed is
-# skipped, so K demos use at most 3 K seeds); evaluation from 2,000 (lerobot-eval --seed: trial i
-# of every row on seed 2,000 + i, so the rows are paired).
+# skipped, so K demos use at most 3 K seeds); evaluation from 5,000 (lerobot-eval --seed: trial i
+# of every row on seed 5,000 + i, so the rows are paired), a range the regime was not chosen on
+# (docs/log/2026-12-25-table3-headroom.md evaluated on 2,000.. and 3,000..).
 PLAY_SEEDS = {"ur5e": 100_000, "hand": 200_000}
 VIDEO_SEED = 300_000
 DEMO_SEED = 0
-EVAL_SEED = 2_000
+EVAL_SEED = 5_000
 ATTEMPTS_PER_EPISODE = 3  # claw-sim-record's default --max_attempts is 3 x episodes
 
 

@@ -93,6 +93,14 @@ def resolve(cfg) -> Table3Preset:
     return p
 
 
+def select_rows(given) -> tuple[str, ...]:
+    """`--rows`: a subset of the table's rows that holds Scratch (every test is against it); default all."""
+    rows = list(given) if given else list(ROWS)
+    if any(r not in ROWS for r in rows) or len(set(rows)) != len(rows) or "scratch" not in rows:
+        raise UsageError(f"--rows={rows}: give a subset of {list(ROWS)}, each once, with scratch in it")
+    return tuple(r for r in ROWS if r in rows)
+
+
 def row_seeds(p: Table3Preset, row: str) -> tuple[int, ...]:
     """The training seeds of one row of the table (the primary rows get `seeds`)."""
     return p.seeds if row in PRIMARY_ROWS else p.baseline_seeds
@@ -103,6 +111,7 @@ class Table3Pipeline:
 
     def __init__(self, cfg):
         self.cfg, self.p = cfg, resolve(cfg)
+        self.rows = select_rows(getattr(cfg, "rows", None))
         p = self.p
         self.envs = self.tasks = [t for t in TABLE3_TASKS if t in (cfg.envs or TABLE3_TASKS)]
         self.root = Path(cfg.output_dir).resolve()
@@ -133,12 +142,13 @@ class Table3Pipeline:
         unfrozen variants, the curve's lower K for the primary rows."""
         p, out = self.p, []
         for task in self.tasks:
-            out += [(row, task, p.k, s) for row in ROWS for s in row_seeds(p, row)]
+            out += [(row, task, p.k, s) for row in self.rows for s in row_seeds(p, row)]
             if p.unfrozen:
-                out += [(f"{row}_unfrozen", task, p.k, s) for row in UNFROZEN_ROWS for s in p.baseline_seeds]
+                out += [(f"{row}_unfrozen", task, p.k, s) for row in UNFROZEN_ROWS if row in self.rows
+                        for s in p.baseline_seeds]
             if task in p.curve_tasks:
                 out += [(row, task, k, s) for k in sorted(p.demo_counts) if k != p.k for row in PRIMARY_ROWS
-                        for s in p.curve_seeds]
+                        if row in self.rows for s in p.curve_seeds]
         return out
 
     def eval_episodes(self, row: str) -> int:
