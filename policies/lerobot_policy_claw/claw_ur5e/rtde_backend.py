@@ -1,0 +1,63 @@
+"""The real UR5e through ur_rtde 1.6.5 (an optional extra: `pip install 'lerobot_policy_claw[ur]'`).
+
+ur_rtde is imported in `connect` only, so the plugin, its tests and `--robot.backend=sim` never need it.
+The robot wraps every call into these interfaces in one lock (the control interface is not thread-safe).
+"""
+
+from __future__ import annotations
+
+from lerobot_policy_claw.claw_ur5e.gripper import NoGripper, RobotiqGripper
+
+INSTALL_HINT = "pip install 'lerobot_policy_claw[ur]'"
+# What claw_ur5e calls on each interface (tests check they exist when ur_rtde is installed).
+RECEIVE_METHODS = (
+    "getActualQ", "getActualQd", "getActualTCPPose", "isProtectiveStopped", "isEmergencyStopped",
+    "getSafetyStatusBits", "getSpeedScaling", "getRobotMode", "disconnect",
+)
+CONTROL_METHODS = ("servoL", "servoJ", "servoStop", "setWatchdog", "kickWatchdog", "stopScript", "disconnect")
+
+
+def import_rtde():
+    """(rtde_control, rtde_receive), or an ImportError that says how to install them."""
+    try:
+        import rtde_control
+        import rtde_receive
+    except ImportError as e:
+        raise ImportError(f"--robot.backend=rtde needs ur_rtde: {INSTALL_HINT} ({e})") from e
+    return rtde_control, rtde_receive
+
+
+class RTDEBackend:
+    """`control` and `receive` of one controller, and the Robotiq URCap gripper on the same address."""
+
+    def __init__(self, robot_ip: str, gripper: str = "robotiq", gripper_port: int = 63352,
+                 gripper_speed: int = 255, gripper_force: int = 100):
+        rtde_control, rtde_receive = import_rtde()
+        try:
+            # Receive first: it fails fast on a wrong address; control then uploads its script.
+            self.receive = rtde_receive.RTDEReceiveInterface(robot_ip)
+            self.control = rtde_control.RTDEControlInterface(robot_ip)
+        except Exception as e:  # ur_rtde raises RuntimeError (and boost errors) on a dead address
+            self.close()
+            raise ConnectionError(
+                f"No UR controller answered RTDE at {robot_ip} ({e}). Check --robot.robot_ip against the "
+                "pendant (Settings > System > Network), that the arm is powered on with brakes released, and "
+                "on e-Series that it is in Remote Control mode."
+            ) from e
+        if gripper == "robotiq":
+            self.gripper = RobotiqGripper(robot_ip, gripper_port, gripper_speed, gripper_force)
+        else:
+            self.gripper = NoGripper()
+
+    def read_front(self):
+        return None  # the real front camera is one of LeRobot's cameras (--robot.cameras)
+
+    def close(self) -> None:
+        for name in ("control", "receive"):
+            iface = getattr(self, name, None)
+            if iface is not None:
+                try:
+                    iface.disconnect()
+                except Exception:  # noqa: BLE001  (closing what may never have opened)
+                    pass
+                setattr(self, name, None)
