@@ -294,6 +294,7 @@ class ClawUR5e(Robot):
             self._velocity = np.zeros(3)
         else:
             self._q_target = np.asarray(self._call("receive", "getActualQ"), dtype=np.float64)
+        logger.info("claw_ur5e: %s form", "end-effector velocity" if mode == "ee" else "joint-position")
         self._mode = mode
 
     # ------------------------------------------------------------------------------------ servo thread
