@@ -418,3 +418,48 @@ def test_plugin_import_stays_light():
             "'pyspacemouse', 'claw_sim.env') if m in sys.modules]; print(heavy)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "[]", out.stdout + out.stderr
+
+
+def test_spacemouse_through_a_fake_pyspacemouse(monkeypatch, tmp_path):
+    import types
+
+    from lerobot_policy_claw.claw_ur5e_teleop.claw_ur5e_teleop import ClawSpacemouse
+    from lerobot_policy_claw.claw_ur5e_teleop.config_claw_ur5e_teleop import ClawSpacemouseConfig
+
+    class Device:  # pyspacemouse 2: open() returns the device
+        closed = False
+
+        def read(self):
+            return types.SimpleNamespace(x=0.0, y=1.0, z=0.0, roll=0, pitch=0, yaw=0, buttons=[1, 0])
+
+        def close(self):
+            Device.closed = True
+
+    teleop = ClawSpacemouse(ClawSpacemouseConfig(calibration_dir=tmp_path))
+    monkeypatch.setitem(sys.modules, "pyspacemouse", None)
+    with pytest.raises(ImportError, match=r"lerobot_policy_claw\[spacemouse\]"):
+        teleop.connect()
+    monkeypatch.setitem(sys.modules, "pyspacemouse", types.SimpleNamespace(open=lambda: Device()))
+    teleop.connect()
+    assert teleop.get_action() == {"dx.vel": -1.0, "dy.vel": 0.0, "dz.vel": 0.0, "gripper.vel": 1.0}
+    teleop.disconnect()
+    assert Device.closed
+
+
+def test_keyboard_reads_keys_from_a_terminal(monkeypatch, tmp_path):
+    import os
+    import pty
+
+    from lerobot_policy_claw.claw_ur5e_teleop.claw_ur5e_teleop import ClawKeyboard
+    from lerobot_policy_claw.claw_ur5e_teleop.config_claw_ur5e_teleop import ClawKeyboardConfig
+
+    master, slave = pty.openpty()
+    with open(slave) as tty_in:
+        monkeypatch.setattr(sys, "stdin", tty_in)
+        teleop = ClawKeyboard(ClawKeyboardConfig(speed=0.5, calibration_dir=tmp_path))
+        teleop.connect()
+        os.write(master, b"dg")
+        time.sleep(0.05)
+        assert teleop.get_action() == {"dx.vel": 0.0, "dy.vel": -0.5, "dz.vel": 0.0, "gripper.vel": 1.0}
+        teleop.disconnect()
+    os.close(master)

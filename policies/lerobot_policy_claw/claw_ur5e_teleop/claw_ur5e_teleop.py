@@ -7,6 +7,7 @@ Each emits exactly the robot's end-effector action: `dx.vel, dy.vel, dz.vel` in 
 from __future__ import annotations
 
 import json
+import os
 import select
 import sys
 import threading
@@ -65,6 +66,10 @@ class _EETeleop(Teleoperator):
 # ----------------------------------------------------------------------------------------- SpaceMouse
 
 
+HIDAPI_HINT = ("On Debian/Ubuntu: sudo apt install libhidapi-hidraw0 libhidapi-libusb0, and give your user "
+               "read access to /dev/hidraw* (a udev rule).")
+
+
 def spacemouse_move(state, cfg: ClawSpacemouseConfig) -> np.ndarray:
     """dx, dy, dz from one pyspacemouse state: axis map, signs, dead zone (rescaled so motion starts at 0)."""
     raw = np.array([float(getattr(state, axis)) for axis in cfg.axes]) * np.asarray(cfg.signs, dtype=np.float64)
@@ -94,14 +99,18 @@ class ClawSpacemouse(_EETeleop):
             raise ImportError(
                 f"claw_spacemouse needs pyspacemouse: pip install 'lerobot_policy_claw[spacemouse]' ({e})"
             ) from e
-        except OSError as e:  # its hid binding loads libhidapi when imported
-            raise OSError(
-                f"claw_spacemouse: pyspacemouse cannot load libhidapi ({e}). On Debian/Ubuntu: "
-                "sudo apt install libhidapi-hidraw0 libhidapi-libusb0, and give your user access to /dev/hidraw*."
-            ) from e
-        if not pyspacemouse.open():
+        except OSError as e:  # its hid binding (easyhid) loads libhidapi when imported
+            raise OSError(f"claw_spacemouse: pyspacemouse cannot load libhidapi ({e}). {HIDAPI_HINT}") from e
+        try:
+            device = pyspacemouse.open()
+        except OSError as e:
+            raise OSError(f"claw_spacemouse: cannot open the HID device ({e}). {HIDAPI_HINT}") from e
+        except RuntimeError as e:  # pyspacemouse 2: "No connected or supported devices found."
+            raise ConnectionError(f"claw_spacemouse: no SpaceMouse found ({e}); is it plugged in?") from e
+        if not device:
             raise ConnectionError("claw_spacemouse: no SpaceMouse found (is it plugged in and readable by you?)")
-        self._device = pyspacemouse
+        # pyspacemouse 2 returns a device with read/close; 1.x returns True and reads at module level.
+        self._device = device if hasattr(device, "read") else pyspacemouse
 
     def get_action(self) -> dict[str, float]:
         self._require_connected()
@@ -179,8 +188,10 @@ class ClawKeyboard(_EETeleop):
     def get_action(self) -> dict[str, float]:
         self._require_connected()
         now = time.monotonic()
-        while select.select([sys.stdin], [], [], 0)[0]:
-            self.keys.press(sys.stdin.read(1), now)
+        fd = sys.stdin.fileno()
+        while select.select([fd], [], [], 0)[0]:  # unbuffered reads, so select sees every pending key
+            for key in os.read(fd, 64).decode(errors="ignore"):
+                self.keys.press(key, now)
         return to_action(self.keys.move(now), self.keys.grip)
 
     def disconnect(self) -> None:
