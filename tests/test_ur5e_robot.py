@@ -10,7 +10,6 @@ import subprocess
 import sys
 import threading
 import time
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -136,8 +135,8 @@ def ee_action(dx=0.0, dy=0.0, dz=0.0, grip=-1.0) -> dict:
 # ------------------------------------------------------------------------------------------- connect
 
 
-def test_features_match_the_simulator():
-    robot = ClawUR5e(ClawUR5eConfig(calibration_dir=Path("/tmp/claw_ur5e_calib")))
+def test_features_match_the_simulator(tmp_path):
+    robot = ClawUR5e(ClawUR5eConfig(calibration_dir=tmp_path))
     obs = robot.observation_features
     assert list(obs) == [*JOINT_KEYS, "gripper.pos", "front"] and obs["front"] == (64, 64, 3)
     assert list(robot.action_features) == ["dx.vel", "dy.vel", "dz.vel", "gripper.vel"]

@@ -3,7 +3,6 @@ CLIs (teleoperate, record, train, rollout) run on it end to end as subprocesses.
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -112,9 +111,7 @@ def test_help_lists_the_robot_and_teleoperators():
 def test_teleoperate_record_finetune_rollout(tmp_path):
     """The hardware workflow of docs/reference/ur5e.md with the sim backend and the replay teleoperator."""
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
-
-    sys.path.insert(0, str(Path(__file__).parent))
-    from test_claw_act import make_latent_dataset
+    from test_claw_act import make_latent_dataset  # the tests' stand-in for a claw-relabel output
 
     env = {"HF_LEROBOT_CALIBRATION": str(tmp_path / "calibration")}
     proc = run_cli(["lerobot-teleoperate", *SIM_FLAGS, "--teleop.type=claw_replay", "--fps=10",
