@@ -313,6 +313,30 @@ def test_missing_ur_rtde_names_the_extra(monkeypatch):
         rtde_backend.import_rtde()
 
 
+def test_refused_control_script_closes_receive_and_says_why(monkeypatch):
+    import types
+
+    from lerobot_policy_claw.claw_ur5e.rtde_backend import RTDEBackend
+
+    closed = []
+
+    class Receive:
+        def __init__(self, ip):
+            pass
+
+        def disconnect(self):
+            closed.append("receive")
+
+    def refuse(ip):
+        raise RuntimeError("RTDE control script is not running")
+
+    monkeypatch.setitem(sys.modules, "rtde_receive", types.SimpleNamespace(RTDEReceiveInterface=Receive))
+    monkeypatch.setitem(sys.modules, "rtde_control", types.SimpleNamespace(RTDEControlInterface=refuse))
+    with pytest.raises(ConnectionError, match="10.0.0.7 answers but refused the RTDE control script"):
+        RTDEBackend("10.0.0.7", gripper="none")
+    assert closed == ["receive"]
+
+
 def test_ur_rtde_has_every_method_and_fails_fast_on_a_dead_address():
     rtde_control = pytest.importorskip("rtde_control")
     rtde_receive = pytest.importorskip("rtde_receive")

@@ -33,16 +33,23 @@ class RTDEBackend:
     def __init__(self, robot_ip: str, gripper: str = "robotiq", gripper_port: int = 63352,
                  gripper_speed: int = 255, gripper_force: int = 100):
         rtde_control, rtde_receive = import_rtde()
+        self.receive = self.control = None
         try:
             # Receive first: it fails fast on a wrong address; control then uploads its script.
             self.receive = rtde_receive.RTDEReceiveInterface(robot_ip)
-            self.control = rtde_control.RTDEControlInterface(robot_ip)
-        except Exception as e:  # ur_rtde raises RuntimeError (and boost errors) on a dead address
-            self.close()
+        except Exception as e:  # ur_rtde raises RuntimeError on a dead address
             raise ConnectionError(
                 f"No UR controller answered RTDE at {robot_ip} ({e}). Check --robot.robot_ip against the "
-                "pendant (Settings > System > Network), that the arm is powered on with brakes released, and "
-                "on e-Series that it is in Remote Control mode."
+                "pendant (Settings > System > Network) and that the controller is on the same network."
+            ) from e
+        try:
+            self.control = rtde_control.RTDEControlInterface(robot_ip)
+        except Exception as e:
+            self.close()
+            raise ConnectionError(
+                f"The UR controller at {robot_ip} answers but refused the RTDE control script ({e}). Check on the "
+                "pendant that the arm is powered on with brakes released, not stopped, in Remote Control mode "
+                "(e-Series), and that no other program (another ur_rtde client, a running URCap program) holds it."
             ) from e
         if gripper == "robotiq":
             self.gripper = RobotiqGripper(robot_ip, gripper_port, gripper_speed, gripper_force)
