@@ -154,6 +154,23 @@ def test_connect_refuses_unless_running_and_normal(fake, tmp_path, field, value,
     assert "stopScript" in fake.names()  # a refused connect still stops what it opened
 
 
+def test_connect_refuses_outside_the_workspace(fake, tmp_path):
+    fake.pose = [0.1, 0.0, 0.2, 0.0, 3.14159, 0.0]  # 10 cm nearer the base than the box allows
+    with pytest.raises(ConnectionError, match="outside the workspace box"):
+        make_robot(tmp_path).connect()
+
+
+def test_target_never_leads_by_more_than_the_slack(fake, tmp_path):
+    robot = make_robot(tmp_path, ee_speed_cap=1.0)
+    robot.connect()
+    fake.servoL = lambda pose, *args: fake.calls.append(("servoL", list(pose)))  # a blocked arm
+    robot.send_action(ee_action(dx=1.0))
+    for _ in range(5):
+        robot.servo_tick(0.1)
+    assert fake.calls[-2][1][0] == pytest.approx(START[0] + 0.05)  # 5 cm ahead, not 15
+    robot.disconnect()
+
+
 def test_pendant_slider_below_full_speed_warns(fake, tmp_path, caplog):
     fake.speed_scaling = 0.2
     robot = make_robot(tmp_path)

@@ -136,7 +136,7 @@ class ClawUR5e(Robot):
             self._check_ready()
             self._warn_speed_slider()
             pose = np.asarray(self._call("receive", "getActualTCPPose"), dtype=np.float64)
-            self._target = np.clip(self._to_task(pose[:3]), self._low, self._high)
+            self._target = self._inside_workspace(self._to_task(pose[:3]))
             self._tcp_rotvec = pose[3:6].copy()  # the orientation is held where it was at connect
             self._call("control", "setWatchdog", self.config.watchdog_hz)
             self._backend.gripper.connect()
@@ -161,6 +161,16 @@ class ClawUR5e(Robot):
                 f"claw_ur5e refuses to connect: safety status bits are {bits:#x}, not normal. "
                 "Clear the stop on the pendant (and find out why it happened) first."
             )
+
+    def _inside_workspace(self, p_task: np.ndarray, tolerance: float = 0.005) -> np.ndarray:
+        """The connect-time pinch point, refused outside the box (often a wrong task frame or TCP)."""
+        if np.any(p_task < self._low - tolerance) or np.any(p_task > self._high + tolerance):
+            raise ConnectionError(
+                f"claw_ur5e refuses to connect: the pinch point is at {np.round(p_task, 3).tolist()} m in the task "
+                f"frame, outside the workspace box {self.config.workspace_low} - {self.config.workspace_high}. Jog "
+                "it inside, or check the TCP and --robot.task_frame_origin / task_frame_yaw_deg (ur5e.md)."
+            )
+        return np.clip(p_task, self._low, self._high)
 
     def _warn_speed_slider(self) -> None:
         scaling = float(self._call("receive", "getSpeedScaling"))
@@ -339,9 +349,11 @@ class ClawUR5e(Robot):
         tcp = self._to_task(np.asarray(self._call("receive", "getActualTCPPose"), dtype=np.float64)[:3])
         step = self._velocity * dt if advance else np.zeros(3)
         slack = self.config.tracking_slack
-        # The sim's rule (claw_sim.env._apply_action): never lead the measured point by more than the slack.
-        target = np.clip(self._target + step, tcp - slack, tcp + slack)
-        self._target = np.clip(target, self._low, self._high)
+        # The sim's rule (claw_sim.env._apply_action): in the box, never more than the slack ahead of the
+        # measured point. The box first, so the lead stays bounded even from outside the box (the two
+        # clips commute whenever the measured point is inside it, as in the sim).
+        target = np.clip(self._target + step, self._low, self._high)
+        self._target = np.clip(target, tcp - slack, tcp + slack)
         cfg = self.config
         pose = [*self._to_base(self._target).tolist(), *self._tcp_rotvec.tolist()]
         self._call("control", "servoL", pose, 0.0, 0.0, dt, cfg.servo_lookahead_s, cfg.servo_gain)
