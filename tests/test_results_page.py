@@ -121,3 +121,17 @@ def test_tables_1_and_2_render(tmp_path):
     assert "| CLAW (paper) | 86.0 | 4.46 |" in page
     assert "| CLAW (ours) | 20.0 % (2/10) |" in page and "| CLAW (paper) | 68.33 % |" in page
     assert "| Random plan (ours) | 20.0 % (2/10) |" in page
+
+
+def test_table3_renders_as_table3_not_as_the_demo(tmp_path):
+    """Table 3's report has a `table3` block as claw-demo's does; its `table` number decides."""
+    table3 = {"table": 3, "preset": "cpu", "tasks": ["push_duck"], "k": 20, "rows": ["scratch", "claw"],
+              "row_titles": {"scratch": "Scratch", "claw": "CLAW"},
+              "table3": {"scratch": {"push_duck": _cell(0.02, 0.14, 100)}, "claw": {"push_duck": _cell(0.06, 0.24, 100)}},
+              "tests": {"claw − scratch": {"difference": 0.04, "p": 0.21}},
+              "paper_table3": {"claw": {"push_duck": 0.6}}}
+    folder, _ = write(tmp_path, {"table3-cpu.json": table3})
+    page = results_page.render_page(folder)
+    assert "## claw-paper-eval --table=3, preset `cpu`" in page
+    assert "| CLAW (ours) | 0.06 (n = 100) | +0.040, p 0.21 |" in page and "| CLAW (paper) | 0.6 | – |" in page
+    assert "| Scratch (ours) | 0.02 (n = 100) | – |" in page

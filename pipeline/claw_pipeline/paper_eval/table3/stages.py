@@ -125,7 +125,7 @@ class Table3Pipeline:
         self.videos = ("local/t3_videos", d / "videos")  # action-free: action and state removed
         self.demos = {(task, k): (f"local/t3_demos_{task}_k{k}", d / f"demos_{task}_k{k}")
                       for task in self.tasks for k in p.demo_counts}
-        # (row, seed) → its runs.
+        # Every (row, task, K, seed) fine-tuned and evaluated; the LAMs, latents and pretrained ACTs they need.
         self.trials = self._trials()
         lam_seeds = {row: sorted({s for r, _, _, s in self.trials if _lam_of(r) == row}) for row in LAM_ROWS}
         self.lams = {(row, s): t / f"lam_{row}_s{s}" for row, seeds in lam_seeds.items() for s in seeds}
@@ -330,7 +330,8 @@ class Table3Pipeline:
     def settings(self) -> dict:
         """What the run file pins: another size into the same folder is refused."""
         p = self.p
-        return {"table": 3, "preset": p.name, "play_episodes": p.play_episodes, "play_steps": p.play_steps,
+        # The tasks too: their videos are one pretraining set, so another --envs is another experiment.
+        return {"table": 3, "preset": p.name, "tasks": self.tasks, "play_episodes": p.play_episodes, "play_steps": p.play_steps,
                 "task_videos": p.task_videos, "demo_counts": list(p.demo_counts), "layout": p.layout,
                 "claw_steps": p.claw_steps, "claw_batch_size": p.claw_batch_size, "claw_args": list(p.claw_args),
                 "pretrain_steps": p.pretrain_steps, "finetune_steps": p.finetune_steps,
