@@ -69,8 +69,7 @@ class Table3Preset:
     claw_args: tuple[str, ...]
     # ACT.
     pretrain_steps: int
-    finetune_steps: int
-    scratch_steps: int
+    finetune_steps: int  # every row, Scratch included: the same steps on the demos
     act_batch_size: int
     act_args: tuple[str, ...]
     imagenet_backbone: bool
@@ -101,7 +100,7 @@ PRESETS: dict[str, Table3Preset] = {
     "quick": Table3Preset(
         name="quick", play_episodes=2, play_steps=24, task_videos=2, demo_counts=(1, 2), curve_tasks=("push_duck",),
         layout="wide", claw_steps=4, claw_batch_size=4, claw_args=QUICK_CLAW_ARGS,
-        pretrain_steps=4, finetune_steps=4, scratch_steps=4, act_batch_size=4, act_args=TINY_ACT,
+        pretrain_steps=4, finetune_steps=4, act_batch_size=4, act_args=TINY_ACT,
         imagenet_backbone=False, seeds=(1000, 1001), baseline_seeds=(1000,), curve_seeds=(1000,),
         eval_episodes=2, baseline_eval_episodes=1, eval_batch_size=1, eval_episode_length=20, unfrozen=True,
     ),
@@ -111,14 +110,14 @@ PRESETS: dict[str, Table3Preset] = {
     "cpu": Table3Preset(
         name="cpu", play_episodes=20, play_steps=100, task_videos=200, demo_counts=(5, 10, 20),
         curve_tasks=("push_duck",), layout="wide", claw_steps=3000, claw_batch_size=48, claw_args=CPU_CLAW_ARGS,
-        pretrain_steps=4000, finetune_steps=1000, scratch_steps=1000, act_batch_size=16, act_args=CPU_ACT,
+        pretrain_steps=4000, finetune_steps=1000, act_batch_size=16, act_args=CPU_ACT,
         imagenet_backbone=False, seeds=(1000, 1001, 1002), baseline_seeds=(1000,), curve_seeds=(1000,),
         eval_episodes=100, baseline_eval_episodes=30, eval_batch_size=5, eval_episode_length=None, unfrozen=False,
     ),
     "gpu": Table3Preset(
         name="gpu", play_episodes=200, play_steps=200, task_videos=500, demo_counts=(5, 10, 20),
         curve_tasks=TABLE3_TASKS, layout="wide", claw_steps=30000, claw_batch_size=128,
-        claw_args=("--policy.preset=paper",), pretrain_steps=20000, finetune_steps=10000, scratch_steps=10000,
+        claw_args=("--policy.preset=paper",), pretrain_steps=20000, finetune_steps=10000,
         act_batch_size=64, act_args=("--policy.chunk_size=20", "--policy.n_action_steps=20"),
         imagenet_backbone=True, seeds=(1000, 1001, 1002), baseline_seeds=(1000, 1001, 1002),
         curve_seeds=(1000, 1001, 1002), eval_episodes=100, baseline_eval_episodes=100, eval_batch_size=10,
