@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import logging
+import os
 import socket
 import subprocess
 import sys
@@ -363,9 +364,13 @@ def test_ur_rtde_has_every_method_and_fails_fast_on_a_dead_address():
     from lerobot_policy_claw.claw_ur5e.rtde_backend import RTDEBackend
 
     start = time.monotonic()
+    policy = os.sched_getscheduler(0)
     with pytest.raises(ConnectionError, match=r"127\.0\.0\.1.*--robot.robot_ip"):
         RTDEBackend("127.0.0.1", gripper="none")
     assert time.monotonic() - start < 10
+    # ur_rtde made the calling thread SCHED_FIFO; the backend gives it its own policy back (else every
+    # later child of this process, e.g. the rest of the test suite, runs at real-time priority).
+    assert os.sched_getscheduler(0) == policy
 
 
 # ------------------------------------------------------------------------------------------- gripper

@@ -6,6 +6,9 @@ The robot wraps every call into these interfaces in one lock (the control interf
 
 from __future__ import annotations
 
+import contextlib
+import os
+
 from lerobot_policy_claw.claw_ur5e.gripper import NoGripper, RobotiqGripper
 
 INSTALL_HINT = "pip install 'lerobot_policy_claw[ur]'"
@@ -27,6 +30,23 @@ def import_rtde():
     return rtde_control, rtde_receive
 
 
+@contextlib.contextmanager
+def keep_scheduling():
+    """ur_rtde's interface constructors switch the *calling* thread to SCHED_FIFO at the top priority
+    (seen with 1.6.5, even when the connection fails). That thread is LeRobot's main loop, and every
+    thread and process it starts later would inherit real-time priority and could starve the machine;
+    so the caller's policy is put back. ur_rtde's own threads keep theirs."""
+    if not hasattr(os, "sched_getscheduler"):  # not Linux
+        yield
+        return
+    policy, param = os.sched_getscheduler(0), os.sched_getparam(0)
+    try:
+        yield
+    finally:
+        if os.sched_getscheduler(0) != policy or os.sched_getparam(0) != param:
+            os.sched_setscheduler(0, policy, param)
+
+
 class RTDEBackend:
     """`control` and `receive` of one controller, and the Robotiq URCap gripper on the same address."""
 
@@ -36,14 +56,16 @@ class RTDEBackend:
         self.receive = self.control = None
         try:
             # Receive first: it fails fast on a wrong address; control then uploads its script.
-            self.receive = rtde_receive.RTDEReceiveInterface(robot_ip)
+            with keep_scheduling():
+                self.receive = rtde_receive.RTDEReceiveInterface(robot_ip)
         except Exception as e:  # ur_rtde raises RuntimeError on a dead address
             raise ConnectionError(
                 f"No UR controller answered RTDE at {robot_ip} ({e}). Check --robot.robot_ip against the "
                 "pendant (Settings > System > Network) and that the controller is on the same network."
             ) from e
         try:
-            self.control = rtde_control.RTDEControlInterface(robot_ip)
+            with keep_scheduling():
+                self.control = rtde_control.RTDEControlInterface(robot_ip)
         except Exception as e:
             self.close()
             raise ConnectionError(
