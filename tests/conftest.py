@@ -78,6 +78,16 @@ def killed_while_deleting(parts: Path):
 
 
 @pytest.fixture(autouse=True)
+def _no_realtime_priority():
+    """A test must leave its worker's scheduling as it found it: ur_rtde's constructors once switched
+    the calling thread to SCHED_FIFO, and every later test's children then ran at real-time priority."""
+    before = os.sched_getscheduler(0) if hasattr(os, "sched_getscheduler") else None
+    yield
+    if before is not None:
+        assert os.sched_getscheduler(0) == before, "this test left the process at another scheduling policy"
+
+
+@pytest.fixture(autouse=True)
 def _isolated_caches(tmp_path_factory, monkeypatch):
     home = tmp_path_factory.getbasetemp() / "hf_home"
     monkeypatch.setenv("HF_HOME", str(home))
