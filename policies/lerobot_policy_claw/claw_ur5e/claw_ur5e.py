@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 from lerobot.cameras import make_cameras_from_configs
 from lerobot.robots.robot import Robot
-from lerobot.utils.errors import DeviceAlreadyConnectedError, DeviceNotConnectedError
+from lerobot.utils.decorators import check_if_already_connected, check_if_not_connected
 
 from lerobot_policy_claw.claw_ur5e.config_claw_ur5e import (
     CAMERA_NAME,
@@ -126,9 +126,8 @@ class ClawUR5e(Robot):
 
         return RTDEBackend(cfg.robot_ip, cfg.gripper, cfg.gripper_port, cfg.gripper_speed, cfg.gripper_force)
 
+    @check_if_already_connected
     def connect(self, calibrate: bool = True) -> None:
-        if self.is_connected:
-            raise DeviceAlreadyConnectedError(f"{self} is already connected")
         self._fault = None
         self._reset_command_state()
         self._backend = self._open_backend()
@@ -209,10 +208,6 @@ class ClawUR5e(Robot):
         except Exception as e:  # noqa: BLE001  (a stopped controller may refuse; the stop holds anyway)
             logger.warning("claw_ur5e: servoStop after a stop failed: %s", e)
 
-    def _require_connected(self) -> None:
-        if not self.is_connected:
-            raise DeviceNotConnectedError(f"{self} is not connected")
-
     # ------------------------------------------------------------------------------------ frames
 
     def _to_task(self, p_base: np.ndarray) -> np.ndarray:
@@ -223,8 +218,8 @@ class ClawUR5e(Robot):
 
     # ------------------------------------------------------------------------------------ observation
 
+    @check_if_not_connected
     def get_observation(self) -> dict[str, Any]:
-        self._require_connected()
         self._check_stops()
         q = self._call("receive", "getActualQ")
         obs: dict[str, Any] = {k: float(v) for k, v in zip(JOINT_KEYS, q)}
@@ -240,8 +235,8 @@ class ClawUR5e(Robot):
 
     # ------------------------------------------------------------------------------------ action
 
+    @check_if_not_connected
     def send_action(self, action: dict[str, Any]) -> dict[str, Any]:
-        self._require_connected()
         self._check_stops()
         keys = set(action)
         ee = keys & set(EE_ACTION_KEYS)
@@ -367,8 +362,8 @@ class ClawUR5e(Robot):
 
     # ------------------------------------------------------------------------------------ disconnect
 
+    @check_if_not_connected
     def disconnect(self) -> None:
-        self._require_connected()
         self._shutdown()
         logger.info("%s disconnected", self)
 

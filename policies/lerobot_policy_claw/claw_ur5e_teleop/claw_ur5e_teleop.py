@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 from lerobot.teleoperators.teleoperator import Teleoperator
-from lerobot.utils.errors import DeviceNotConnectedError
+from lerobot.utils.decorators import check_if_not_connected
 
 from lerobot_policy_claw.claw_ur5e.config_claw_ur5e import EE_ACTION_KEYS
 from lerobot_policy_claw.claw_ur5e_teleop.config_claw_ur5e_teleop import (
@@ -57,10 +57,6 @@ class _EETeleop(Teleoperator):
 
     def send_feedback(self, feedback: dict[str, Any]) -> None:
         pass
-
-    def _require_connected(self) -> None:
-        if not self.is_connected:
-            raise DeviceNotConnectedError(f"{self} is not connected")
 
 
 # ----------------------------------------------------------------------------------------- SpaceMouse
@@ -112,8 +108,8 @@ class ClawSpacemouse(_EETeleop):
         # pyspacemouse 2 returns a device with read/close; 1.x returns True and reads at module level.
         self._device = device if hasattr(device, "read") else pyspacemouse
 
+    @check_if_not_connected
     def get_action(self) -> dict[str, float]:
-        self._require_connected()
         state = self._device.read()
         buttons = list(getattr(state, "buttons", []) or [])
         if len(buttons) > self.config.close_button and buttons[self.config.close_button]:
@@ -185,8 +181,8 @@ class ClawKeyboard(_EETeleop):
         self._connected = True
         print("claw_keyboard: w/s ±x, a/d ±y, r/f ±z, space stop, g gripper", file=sys.stderr)
 
+    @check_if_not_connected
     def get_action(self) -> dict[str, float]:
-        self._require_connected()
         now = time.monotonic()
         fd = sys.stdin.fileno()
         while select.select([fd], [], [], 0)[0]:  # unbuffered reads, so select sees every pending key
@@ -248,8 +244,8 @@ class ClawReplay(_EETeleop):
         self._rows = load_actions(cfg.actions_path) if cfg.actions_path else pattern_actions(cfg.pattern)
         self._index = 0
 
+    @check_if_not_connected
     def get_action(self) -> dict[str, float]:
-        self._require_connected()
         with self._lock:
             n = len(self._rows)
             if self._index < n or self.config.loop:
