@@ -106,7 +106,9 @@ def resample_indices(times_s: np.ndarray, target_fps: float) -> np.ndarray:
     return np.clip(idx, 0, n - 1)
 
 
-def _resize(rgb: np.ndarray, size: tuple[int, int] | None, crop: str) -> np.ndarray:
+def fit_frame(rgb: np.ndarray, size: tuple[int, int] | None, crop: str) -> np.ndarray:
+    """An HWC frame at `size` (h, w): "center" crops to its aspect ratio first, "none" squashes. The
+    converters and the live `claw_ur5e` camera share it, so a robot frame is framed like a video's."""
     import cv2
 
     if crop == "center":
@@ -178,7 +180,7 @@ def decode_clip(
         try:
             for frame in container.decode(stream):
                 rgb = frame.to_ndarray(format="rgb24")
-                frames.append(_resize(rgb, size, crop))
+                frames.append(fit_frame(rgb, size, crop))
                 if frame.pts is not None and frame.time_base is not None:
                     times.append(float(Fraction(frame.pts) * frame.time_base))
         except (av.error.FFmpegError, OSError, ValueError) as exc:

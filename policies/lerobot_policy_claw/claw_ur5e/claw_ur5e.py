@@ -25,6 +25,7 @@ from lerobot.cameras import make_cameras_from_configs
 from lerobot.robots.robot import Robot
 from lerobot.utils.decorators import check_if_already_connected, check_if_not_connected
 
+from claw_dataset_tools.convert.video_io import fit_frame
 from lerobot_policy_claw.claw_ur5e.config_claw_ur5e import (
     CAMERA_NAME,
     EE_ACTION_KEYS,
@@ -43,19 +44,6 @@ SAFETY_STOP_BITS = sum(1 << b for b in range(2, 11))
 
 class RobotStoppedError(RuntimeError):
     """The arm reported a protective or emergency stop (latched until a reconnect)."""
-
-
-def centre_crop_resize(frame: np.ndarray, size: int) -> np.ndarray:
-    """The largest centred square of an HWC frame, resized to size x size (what the sim camera gives)."""
-    h, w = frame.shape[:2]
-    side = min(h, w)
-    top, left = (h - side) // 2, (w - side) // 2
-    square = frame[top : top + side, left : left + side]
-    if side == size:
-        return np.ascontiguousarray(square)
-    import cv2
-
-    return cv2.resize(square, (size, size), interpolation=cv2.INTER_AREA)
 
 
 class ClawUR5e(Robot):
@@ -230,7 +218,7 @@ class ClawUR5e(Robot):
         if frame is None:
             size = self.config.image_size
             frame = np.zeros((size, size, 3), np.uint8)  # no camera configured: state-only use
-        obs[CAMERA_NAME] = centre_crop_resize(frame, self.config.image_size)
+        obs[CAMERA_NAME] = fit_frame(frame, (self.config.image_size,) * 2, "center")
         return obs
 
     # ------------------------------------------------------------------------------------ action
