@@ -33,13 +33,10 @@ from lerobot_policy_claw.claw_ur5e.config_claw_ur5e import (
     JOINT_KEYS,
     ClawUR5eConfig,
 )
+from lerobot_policy_claw.claw_ur5e.rtde_backend import ROBOT_MODE_RUNNING, SAFETY_NORMAL_BIT, SAFETY_STOP_BITS
 
 logger = logging.getLogger(__name__)
 
-ROBOT_MODE_RUNNING = 7  # ur_rtde getRobotMode(): 7 = running (power on, brakes released)
-SAFETY_NORMAL_BIT = 1 << 0
-# getSafetyStatusBits(): reduced (1) is allowed; protective (2) ... stopped due to safety (10) are not.
-SAFETY_STOP_BITS = sum(1 << b for b in range(2, 11))
 
 
 class RobotStoppedError(RuntimeError):
@@ -356,15 +353,15 @@ class ClawUR5e(Robot):
         logger.info("%s disconnected", self)
 
     def _shutdown(self) -> None:
-        """Stops the servo thread, then always servoStop and stopScript, whatever failed before."""
+        """Stops the servo thread, then always servoStop and stopScript, whatever failed before; the
+        backend's close disconnects its interfaces."""
         self._servo_stop.set()
         thread, self._servo_thread = self._servo_thread, None
         try:
             if thread is not None and thread is not threading.current_thread():
                 thread.join(timeout=2.0)
         finally:
-            for iface, method in (("control", "servoStop"), ("control", "stopScript"),
-                                  ("control", "disconnect"), ("receive", "disconnect")):
+            for iface, method in (("control", "servoStop"), ("control", "stopScript")):
                 try:
                     self._call(iface, method)
                 except Exception as e:  # noqa: BLE001  (keep going: the script must be stopped)

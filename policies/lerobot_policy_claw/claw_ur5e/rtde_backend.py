@@ -12,6 +12,10 @@ import os
 from lerobot_policy_claw.claw_ur5e.gripper import NoGripper, RobotiqGripper
 
 INSTALL_HINT = "pip install 'lerobot_policy_claw[ur]'"
+ROBOT_MODE_RUNNING = 7  # getRobotMode(): 7 = running (power on, brakes released)
+SAFETY_NORMAL_BIT = 1 << 0  # getSafetyStatusBits(): normal mode
+# getSafetyStatusBits(): reduced (1) is allowed; protective (2) ... stopped due to safety (10) are not.
+SAFETY_STOP_BITS = sum(1 << b for b in range(2, 11))
 # What claw_ur5e calls on each interface (tests check they exist when ur_rtde is installed).
 RECEIVE_METHODS = (
     "getActualQ", "getActualQd", "getActualTCPPose", "isProtectiveStopped", "isEmergencyStopped",

@@ -12,8 +12,7 @@ import threading
 
 import numpy as np
 
-ROBOT_MODE_RUNNING = 7  # ur_rtde's getRobotMode()
-SAFETY_NORMAL = 1  # bit 0 of getSafetyStatusBits(): normal mode, no stop
+from lerobot_policy_claw.claw_ur5e.rtde_backend import ROBOT_MODE_RUNNING, SAFETY_NORMAL_BIT
 
 
 def _rotvec(mat: np.ndarray) -> np.ndarray:
@@ -74,7 +73,7 @@ class SimUR5e:
     def getSafetyStatusBits(self) -> int:  # noqa: N802
         stopped = self.protective_stopped or self.emergency_stopped
         return (1 << 2 if self.protective_stopped else 0) | (1 << 7 if self.emergency_stopped else 0) | (
-            0 if stopped else SAFETY_NORMAL)
+            0 if stopped else SAFETY_NORMAL_BIT)
 
     def isProtectiveStopped(self) -> bool:  # noqa: N802
         return self.protective_stopped
@@ -136,9 +135,6 @@ class SimUR5e:
     def stopScript(self) -> None:  # noqa: N802
         self.calls.append("stopScript")
         self.script_running = False
-
-    def disconnect(self) -> None:
-        self.calls.append("disconnect")
 
     # --------------------------------------------------------------------------------- camera, helpers
 
