@@ -77,14 +77,23 @@ def killed_while_deleting(parts: Path):
     return fake_rmtree
 
 
+# The scheduling the worker started with. SVT-AV1 (LeRobot's default video encoder) and ur_rtde's
+# constructors switch the calling thread to SCHED_FIFO 99 when run as root, and every later child of
+# the worker would inherit it; test_ur5e_robot checks that claw_ur5e itself undoes ur_rtde's.
+_START_SCHEDULING = (os.sched_getscheduler(0), os.sched_getparam(0)) if hasattr(os, "sched_getscheduler") else None
+
+
+def _restore_scheduling() -> None:
+    if _START_SCHEDULING is not None and (os.sched_getscheduler(0), os.sched_getparam(0)) != _START_SCHEDULING:
+        os.sched_setscheduler(0, *_START_SCHEDULING)
+
+
 @pytest.fixture(autouse=True)
 def _no_realtime_priority():
-    """A test must leave its worker's scheduling as it found it: ur_rtde's constructors once switched
-    the calling thread to SCHED_FIFO, and every later test's children then ran at real-time priority."""
-    before = os.sched_getscheduler(0) if hasattr(os, "sched_getscheduler") else None
+    """No test, and no fixture set up after it, runs at a policy something before it left behind."""
+    _restore_scheduling()  # a module fixture set up before this one may have encoded video
     yield
-    if before is not None:
-        assert os.sched_getscheduler(0) == before, "this test left the process at another scheduling policy"
+    _restore_scheduling()
 
 
 @pytest.fixture(autouse=True)
