@@ -136,17 +136,18 @@ def render_table1(r: dict[str, Any]) -> list[str]:
             "lerobot-train seeds."), "", *table(["Method", *(TABLE1_COLUMNS.get(c, c) for c in cols)], rows)]
 
 
+def _mean_and_n(cell: dict[str, Any] | None) -> str:
+    return "–" if cell is None else f"{fmt(cell['mean'])} (n = {cell['n']})"
+
+
 def render_table3(r: dict[str, Any]) -> list[str]:
     tasks, cells, tests, paper = r["tasks"], r["table3"], r.get("tests") or {}, r.get("paper_table3") or {}
     titles = r.get("row_titles") or {}
     rows = []
     for row in r["rows"]:
-        def cell(t: str, row: str = row) -> str:
-            c = cells[row].get(t)
-            return "–" if c is None else f"{fmt(c['mean'])} (n = {c['n']})"
         test = tests.get(f"{row} − scratch")
         versus = "–" if test is None else f"{fmt(test['difference'], 3, signed=True)}, p {test['p']:.2g}"
-        rows.append([f"{titles.get(row, row)} (ours)", *(cell(t) for t in tasks), versus])
+        rows.append([f"{titles.get(row, row)} (ours)", *(_mean_and_n(cells[row].get(t)) for t in tasks), versus])
         if row in paper:
             rows.append([f"{titles.get(row, row)} (paper)", *(fmt(paper[row].get(t), 1) for t in tasks), "–"])
     return [(f"Table 3, mean progress with K = {r.get('k')} labelled demos per task after pretraining on "
