@@ -125,9 +125,8 @@ def _record_episode(env, cfg: RecordConfig, seed: int) -> tuple[dict, list[dict]
 def record(cfg: RecordConfig) -> dict:
     """Records (or resumes) the dataset `cfg` describes; returns the summary written to the marker file."""
     cfg.validate()
-    from lerobot.datasets.lerobot_dataset import LeRobotDataset
-
     from claw_sim.env import ClawTabletopEnv
+    from claw_sim.writer import create_dataset  # LeRobot's writer, offline options
 
     root = Path(cfg.root)
     summary = resumable.complete_summary(root, MARKER, cfg.episodes, "claw-sim-record")
@@ -151,8 +150,8 @@ def record(cfg: RecordConfig) -> dict:
                 )
             index = len(finished)
             tmp = resumable.part_root(parts, index)
-            ds = LeRobotDataset.create(
-                cfg.repo_id, fps=10, features=dataset_features(cfg), root=tmp, robot_type=robot_type(cfg), use_videos=True
+            ds = create_dataset(
+                cfg.repo_id, fps=10, features=dataset_features(cfg), root=tmp, robot_type=robot_type(cfg)
             )
             part_eps, part_skipped = [], []
             while len(part_eps) < cfg.part_size and len(episodes) + len(part_eps) < cfg.episodes:

@@ -87,9 +87,9 @@ def finish_part(tmp: Path, marker: str, record: dict) -> Path:
 
 def aggregate(root: Path, repo_id: str, part_roots: list[Path], marker: str, summary: dict) -> None:
     """Merges the finished parts into `root`, writes `summary` as its marker and deletes the parts."""
-    from lerobot.datasets.aggregate import aggregate_datasets
+    from .writer import merge_parts
 
-    aggregate_datasets([repo_id] * len(part_roots), repo_id, roots=part_roots, aggr_root=root)
+    merge_parts(part_roots, repo_id, root)
     record = root / "meta" / marker
     record.with_suffix(".tmp").write_text(json.dumps(summary, indent=1))
     record.with_suffix(".tmp").replace(record)  # atomic: a record file means a complete dataset

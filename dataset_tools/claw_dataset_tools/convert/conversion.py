@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import concurrent.futures as cf
 import multiprocessing as mp
+import os
 import shutil
 import time
 from collections import Counter
@@ -92,6 +93,8 @@ def run_conversion(all_items: list[ClipItem], settings: EngineSettings, log=prin
         # Time inside part writers, summed over parts (all runs): clips / busy_seconds is the
         # per-worker throughput without process start-up, the figure to extrapolate from.
         "busy_seconds": round(sum(p.get("seconds", 0.0) for p in ordered), 3),
+        # Each spawned worker's start-up (spawn, imports), paid once per worker, outside busy_seconds.
+        "worker_startup_seconds": [p["worker_startup_seconds"] for p in ordered if "worker_startup_seconds" in p],
     }
     return _merge_parts(report, ordered, settings, journal, log)
 
@@ -233,8 +236,12 @@ def _write_in_workers(
     """One spawned process per part writer; each ticks the bar through a queue, one tick per clip."""
     ctx = mp.get_context("spawn")
     queue = ctx.SimpleQueue()
+    cores_queue = ctx.SimpleQueue()
+    for cores in worker_core_shares(max_workers):
+        cores_queue.put(cores)
     with cf.ProcessPoolExecutor(
-        max_workers=max_workers, mp_context=ctx, initializer=init_worker, initargs=(queue,)
+        max_workers=max_workers, mp_context=ctx, initializer=init_worker,
+        initargs=(queue, cores_queue, time.time()),
     ) as pool:
         futures = {pool.submit(convert_part, *job): job[0] for job in jobs}
         not_done = set(futures)
@@ -256,6 +263,20 @@ def _write_in_workers(
         while not queue.empty():
             queue.get()
             progress.update(1)
+
+
+def worker_core_shares(num_workers: int) -> list[list[int]]:
+    """The cores each worker is pinned to: an equal, disjoint share of this process's cores, so each
+    worker's encoder runs with as many threads as it has cores (claw_sim.writer). With more workers
+    than cores nobody is pinned (an empty share) and each encodes with one thread."""
+    try:
+        cores = sorted(os.sched_getaffinity(0))
+    except AttributeError:  # not Linux: no pinning
+        return [[] for _ in range(num_workers)]
+    if num_workers > len(cores):
+        return [[] for _ in range(num_workers)]
+    share = len(cores) // num_workers
+    return [cores[i * share : (i + 1) * share] for i in range(num_workers)]
 
 
 def _merge_parts(report: dict, parts: list[dict], settings: EngineSettings, journal: Journal, log) -> dict:

@@ -5,11 +5,14 @@ Runs in the engine's process or in a spawned worker; progress ticks go to a queu
 
 from __future__ import annotations
 
+import os
 import shutil
 import time
 from pathlib import Path
 
 import numpy as np
+
+from claw_sim.writer import create_dataset
 
 from .journal import debug_kill, stat_clip
 from .video_io import ClipError, decode_clip
@@ -17,6 +20,7 @@ from .work import ClipItem, PartSpec
 
 _episode_count = 0
 _progress_queue = None
+_startup_seconds = None  # a worker's start-up (LeRobot and codec imports), reported with its first part
 
 
 def set_progress_sink(sink) -> None:
@@ -25,9 +29,21 @@ def set_progress_sink(sink) -> None:
     _progress_queue = sink
 
 
-def init_worker(queue) -> None:
+def init_worker(queue, cores_queue=None, pool_started: float | None = None) -> None:
+    """A spawned worker's start: its share of the cores (taken from `cores_queue`) and the imports
+    every part needs. The start-up, from `pool_started` (the parent's `time.time()` when it made the
+    pool: process spawn and imports included), goes with the worker's first part to the report."""
+    global _startup_seconds
     set_progress_sink(queue)
+    if cores_queue is not None:
+        cores = cores_queue.get()
+        if cores:
+            os.sched_setaffinity(0, cores)
+    import lerobot.datasets.lerobot_dataset  # noqa: F401
+
     quiet_libraries()
+    if pool_started is not None:
+        _startup_seconds = round(time.time() - pool_started, 3)
 
 
 def quiet_libraries() -> None:
@@ -47,7 +63,7 @@ def convert_part(part_index: int, items: list[ClipItem], part_root: str, spec: P
     in the dataset. A part where every clip was skipped leaves no folder behind. The record's `inputs`
     holds [size, mtime_ns] of every clip read, taken before decoding (journal.changed_clips: resume checks them).
     """
-    global _episode_count
+    global _episode_count, _startup_seconds
     started = time.perf_counter()
     root = Path(part_root)
     if root.exists():
@@ -107,25 +123,20 @@ def convert_part(part_index: int, items: list[ClipItem], part_root: str, spec: P
     if dataset is not None:
         dataset.finalize()
     seconds = round(time.perf_counter() - started, 3)
-    return {
+    record = {
         "kind": "part", "part": part_index, "episodes": episodes, "skipped": skipped, "inputs": inputs,
         "seconds": seconds,
     }  # fmt: skip
+    if _startup_seconds is not None:
+        record["worker_startup_seconds"], _startup_seconds = _startup_seconds, None
+    return record
 
 
 def _create_dataset(root: Path, features: dict, spec: PartSpec):
-    from lerobot.datasets.lerobot_dataset import LeRobotDataset
-
-    kwargs = {}
-    if spec.vcodec:
-        from lerobot.configs.video import RGBEncoderConfig
-
-        kwargs["rgb_encoder"] = RGBEncoderConfig(vcodec=spec.vcodec)
-    # Non-streaming encoding on purpose: the streaming encoder drops frames when its queue is full,
-    # which an offline converter feeding frames faster than real time would hit.
-    return LeRobotDataset.create(
+    # Streaming encoder with a queue that never drops, threads = this process's cores (claw_sim.writer).
+    return create_dataset(
         repo_id=spec.repo_id, fps=spec.fps, features=features, root=root, robot_type=spec.robot_type,
-        use_videos=True, **kwargs,
+        vcodec=spec.vcodec,
     )  # fmt: skip
 
 

@@ -85,12 +85,11 @@ def format_summary(report: dict) -> str:
 
 
 def aggregate_parts(part_roots: list[Path], repo_id: str, root: Path) -> None:
-    """Merges finished part (or shard) datasets, in the given order, into a new dataset at `root`."""
-    from lerobot.datasets.aggregate import aggregate_datasets
+    """Merges finished part (or shard) datasets, in the given order, into a new dataset at `root`
+    (each part's files kept as they are: claw_sim.writer.merge_parts)."""
+    from claw_sim.writer import merge_parts
 
-    aggregate_datasets(
-        repo_ids=[repo_id] * len(part_roots), aggr_repo_id=repo_id, roots=list(part_roots), aggr_root=root
-    )
+    merge_parts(part_roots, repo_id, root)
 
 
 def _merge_comparable(fingerprint: dict) -> dict:

@@ -82,7 +82,7 @@ def record(cfg: RecordEnvConfig) -> dict:
         return summary
 
     recorder = make_recorder(cfg.env, task=cfg.task, render=cfg.render)
-    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+    from claw_sim.writer import create_dataset  # LeRobot's writer, offline options
 
     parts, finished = resumable.start(root, MARKER)
     episodes = [ep for _, rec in finished for ep in rec["episodes"]]
@@ -96,8 +96,8 @@ def record(cfg: RecordEnvConfig) -> dict:
         while len(episodes) < cfg.episodes:
             index = len(finished)
             tmp = resumable.part_root(parts, index)
-            ds = LeRobotDataset.create(
-                cfg.repo_id, fps=recorder.fps, features=features, root=tmp, robot_type=robot_type, use_videos=True
+            ds = create_dataset(
+                cfg.repo_id, fps=recorder.fps, features=features, root=tmp, robot_type=robot_type
             )
             part_eps = []
             while len(part_eps) < cfg.part_size and len(episodes) + len(part_eps) < cfg.episodes:

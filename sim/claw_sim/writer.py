@@ -1,0 +1,98 @@
+"""How every dataset writer of the project calls LeRobot's: the recorders (`claw-sim-record`,
+`claw-record-env`) and the converters (`claw-convert-ssv2`, `claw-convert-videos`).
+
+All of them write offline: the frames of an episode exist before it is saved, faster than real time.
+So they use LeRobot's own writer options (docs/reference/claw-convert-ssv2.md, "The writer"):
+
+- `streaming_encoding=True`: frames go straight to the encoder thread, no PNG round trip and no
+  second encode from the PNGs;
+- `encoder_queue_maxsize=0`, an unbounded queue: LeRobot's default queue (30 frames) drops frames
+  when the encoder falls behind, which an offline writer would always hit; unbounded, the queue
+  holds at most one episode's frames (a copy of the clip already in memory);
+- `encoder_threads` set explicitly, to this process's share of the cores (a worker pinned to one core
+  encodes with one thread instead of as many as the machine has);
+- `video_files_size_in_mb=PART_VIDEO_FILE_MB`: LeRobot appends each episode's video to the current
+  file by re-muxing the whole file, so a part's cost per episode grows with the episodes already in
+  its file; a small cap bounds it;
+- the merge keeps each part's files (`concatenate_videos=False, concatenate_data=False`): LeRobot's
+  merge otherwise rewrites the growing destination for every part, a cost per clip that grows with
+  the number of parts.
+
+One shim, `skip_needless_image_embedding`: LeRobot 0.6.1 runs a `datasets.map` over every frame of
+every episode to embed image bytes, also when the dataset has no image column (a video-only dataset
+has none); the shim skips the map only then, so what is written is the same.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+# LeRobot's per-episode append re-muxes the current video file; capped here, a part's episodes stay
+# about equally cheap (docs/log/2026-12-25-writer-at-codec-speed.md).
+PART_VIDEO_FILE_MB = 1.0
+
+
+def cores_of_this_process() -> int:
+    """The CPU cores this process may run on (its affinity, e.g. a worker pinned to one core)."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # not Linux
+        return max(1, os.cpu_count() or 1)
+
+
+def create_dataset(
+    repo_id: str, fps: int, features: dict, root: Path, robot_type: str | None = None,
+    vcodec: str | None = None, encoder_threads: int | None = None,
+):  # fmt: skip
+    """`LeRobotDataset.create` for an offline writer (the options in the module docstring)."""
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    skip_needless_image_embedding()
+    kwargs = {}
+    if vcodec:
+        from lerobot.configs.video import RGBEncoderConfig
+
+        kwargs["rgb_encoder"] = RGBEncoderConfig(vcodec=vcodec)
+    return LeRobotDataset.create(
+        repo_id=repo_id, fps=fps, features=features, root=root, robot_type=robot_type, use_videos=True,
+        streaming_encoding=True, encoder_queue_maxsize=0,
+        encoder_threads=encoder_threads or cores_of_this_process(),
+        video_files_size_in_mb=PART_VIDEO_FILE_MB, **kwargs,
+    )  # fmt: skip
+
+
+def merge_parts(part_roots: list[Path], repo_id: str, root: Path) -> None:
+    """Merges finished part datasets, in the given order, into a new dataset at `root`, keeping each
+    part's data and video files as they are (a cost linear in the number of clips)."""
+    from lerobot.datasets.aggregate import aggregate_datasets
+
+    aggregate_datasets(
+        repo_ids=[repo_id] * len(part_roots), aggr_repo_id=repo_id, roots=list(part_roots), aggr_root=root,
+        concatenate_videos=False, concatenate_data=False,
+    )  # fmt: skip
+
+
+def skip_needless_image_embedding() -> None:
+    """Makes LeRobot's writer skip its per-frame image-embedding map on datasets without image columns.
+
+    Idempotent. Leaves LeRobot alone where its writer no longer calls the 0.6.1 `embed_images`
+    (a later release that changed it needs no shim).
+    """
+    from lerobot.datasets import dataset_writer, io_utils
+
+    if getattr(dataset_writer.embed_images, "_claw_shim", False):
+        return
+    if dataset_writer.embed_images is not io_utils.embed_images:
+        return
+    original = io_utils.embed_images
+
+    def embed_images(dataset):
+        from datasets.features.features import require_storage_embed
+
+        if any(require_storage_embed(feature) for feature in dataset.features.values()):
+            return original(dataset)
+        return dataset
+
+    embed_images._claw_shim = True
+    dataset_writer.embed_images = embed_images

@@ -1,0 +1,108 @@
+"""claw_sim.writer: LeRobot's writer with the offline options every recorder and converter uses."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+CAMERA = "observation.images.front"
+
+
+def _frames(episode: int, length: int) -> np.ndarray:
+    """Smooth, episode-specific frames (a codec keeps them close), different in every frame."""
+    y, x = np.mgrid[0:32, 0:48]
+    t = np.arange(length)[:, None, None]
+    channels = [
+        128 + 90 * np.sin(x / 6 + t / 5 + episode), 128 + 90 * np.cos(y / 5 + t / 9 + episode / 2), 60 + 2 * t + 10 * episode + 0 * x
+    ]  # fmt: skip
+    return np.stack(np.broadcast_arrays(*channels), -1).round().astype(np.uint8)
+
+
+def _write(root: Path, lengths: list[int], first_episode: int = 0):
+    from claw_sim.writer import create_dataset
+
+    features = {CAMERA: {"dtype": "video", "shape": (32, 48, 3), "names": ["height", "width", "channels"]}}
+    dataset = create_dataset("local/w", 10, features, root, encoder_threads=1)
+    for i, length in enumerate(lengths):
+        for frame in _frames(first_episode + i, length):  # all at once: far faster than real time
+            dataset.add_frame({CAMERA: frame, "task": f"episode {first_episode + i}"})
+        dataset.save_episode()
+    dataset.finalize()
+
+
+def _episodes(root: Path) -> list[np.ndarray]:
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    dataset = LeRobotDataset("local/w", root=root, video_backend="pyav", return_uint8=True)
+    out: list[list[np.ndarray]] = []
+    for i in range(len(dataset)):
+        item = dataset[i]
+        if int(item["episode_index"]) == len(out):
+            out.append([])
+        out[-1].append(item[CAMERA].numpy().transpose(1, 2, 0))
+    return [np.stack(frames) for frames in out]
+
+
+def test_offline_writing_keeps_every_frame_across_rotated_files_and_the_merge(tmp_path, monkeypatch):
+    """Episodes fed faster than real time lose no frame (LeRobot's default 30-frame queue drops
+    them), a part whose video rotates into several files and a merge that keeps each part's files
+    load back with LeRobot, every frame within the codec's tolerance of what was written."""
+    import claw_sim.writer as writer
+
+    monkeypatch.setattr(writer, "PART_VIDEO_FILE_MB", 0.02)  # a few episodes per video file
+    lengths_a, lengths_b = [60, 45, 70, 50], [55, 65]
+    _write(tmp_path / "a", lengths_a)
+    _write(tmp_path / "b", lengths_b, first_episode=len(lengths_a))
+    assert len(list((tmp_path / "a" / "videos").rglob("*.mp4"))) >= 2  # the cap rotated the part's file
+    writer.merge_parts([tmp_path / "a", tmp_path / "b"], "local/w", tmp_path / "merged")
+
+    files = list((tmp_path / "merged" / "videos").rglob("*.mp4"))
+    assert len(files) == len(list((tmp_path / "a").rglob("*.mp4"))) + len(list((tmp_path / "b").rglob("*.mp4")))
+    episodes = _episodes(tmp_path / "merged")
+    assert [len(e) for e in episodes] == lengths_a + lengths_b
+    for i, frames in enumerate(episodes):
+        source = _frames(i, len(frames))
+        err = np.abs(frames.astype(int) - source.astype(int)).mean()
+        assert err < 5, f"episode {i}: mean abs error {err:.1f} against the frames written"
+    info = json.loads((tmp_path / "merged" / "meta" / "info.json").read_text())
+    assert info["total_episodes"] == 6 and info["total_frames"] == sum(lengths_a + lengths_b)
+
+
+def test_the_embedding_shim_skips_only_datasets_without_image_columns(tmp_path):
+    import datasets
+    from lerobot.datasets import dataset_writer
+
+    from claw_sim.writer import skip_needless_image_embedding
+
+    skip_needless_image_embedding()
+    skip_needless_image_embedding()  # idempotent: one wrapper, not a wrapper of a wrapper
+    embed = dataset_writer.embed_images
+    assert getattr(embed, "_claw_shim", False)
+    plain = datasets.Dataset.from_dict({"x": [1, 2]}, features=datasets.Features({"x": datasets.Value("int64")}))
+    assert embed(plain) is plain  # no image column: the map is skipped
+    from PIL import Image
+
+    png = tmp_path / "frame.png"
+    Image.fromarray(np.zeros((4, 4, 3), dtype=np.uint8)).save(png)
+    images = datasets.Dataset.from_dict({"img": [str(png)]}, features=datasets.Features({"img": datasets.Image()}))
+    embedded = embed(images)
+    assert embedded is not images
+    assert embedded.with_format("arrow")[:]["img"][0]["bytes"].as_py()  # bytes embedded, as LeRobot does
+
+
+@pytest.mark.parametrize(("workers", "cores", "expected"), [
+    (1, [0, 1], [[0, 1]]),
+    (2, [0, 1], [[0], [1]]),
+    (2, [0, 1, 2, 3, 4], [[0, 1], [2, 3]]),
+    (3, [0, 1], [[], [], []]),
+])  # fmt: skip
+def test_workers_get_disjoint_equal_core_shares(workers, cores, expected, monkeypatch):
+    import os
+
+    from claw_dataset_tools.convert import conversion
+
+    monkeypatch.setattr(os, "sched_getaffinity", lambda pid: set(cores))
+    assert conversion.worker_core_shares(workers) == expected
