@@ -46,10 +46,39 @@ def _episodes(root: Path) -> list[np.ndarray]:
     return [np.stack(frames) for frames in out]
 
 
+def _assert_frames_match(episodes: list[np.ndarray], lengths: list[int]) -> None:
+    assert [len(e) for e in episodes] == lengths
+    for i, frames in enumerate(episodes):
+        source = _frames(i, len(frames))
+        err = np.abs(frames.astype(int) - source.astype(int)).mean()
+        assert err < 5, f"episode {i}: mean abs error {err:.1f} against the frames written"
+
+
+def test_an_encoder_stall_loses_no_frame(tmp_path, monkeypatch):
+    """The frames of an offline writer arrive faster than real time; when the encoder stalls (here
+    0.15 s on three frames, as a slow disk would), LeRobot's default 30-frame queue drops frames
+    after 0.1 s; the writer's unbounded queue waits and keeps every one."""
+    import itertools
+    import time
+
+    from lerobot.datasets import video_utils
+
+    real, calls = video_utils.Image.fromarray, itertools.count()
+
+    def stalling(*args, **kwargs):  # called by the encoder thread once per frame
+        if 1 <= next(calls) <= 3:
+            time.sleep(0.15)
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(video_utils.Image, "fromarray", stalling)
+    _write(tmp_path / "a", [80])
+    monkeypatch.undo()
+    _assert_frames_match(_episodes(tmp_path / "a"), [80])
+
+
 def test_offline_writing_keeps_every_frame_across_rotated_files_and_the_merge(tmp_path, monkeypatch):
-    """Episodes fed faster than real time lose no frame (LeRobot's default 30-frame queue drops
-    them), a part whose video rotates into several files and a merge that keeps each part's files
-    load back with LeRobot, every frame within the codec's tolerance of what was written."""
+    """A part whose video rotates into several files and a merge that keeps each part's files load
+    back with LeRobot, every frame within the codec's tolerance of what was written."""
     import claw_sim.writer as writer
 
     monkeypatch.setattr(writer, "PART_VIDEO_FILE_MB", 0.02)  # a few episodes per video file
@@ -61,12 +90,7 @@ def test_offline_writing_keeps_every_frame_across_rotated_files_and_the_merge(tm
 
     files = list((tmp_path / "merged" / "videos").rglob("*.mp4"))
     assert len(files) == len(list((tmp_path / "a").rglob("*.mp4"))) + len(list((tmp_path / "b").rglob("*.mp4")))
-    episodes = _episodes(tmp_path / "merged")
-    assert [len(e) for e in episodes] == lengths_a + lengths_b
-    for i, frames in enumerate(episodes):
-        source = _frames(i, len(frames))
-        err = np.abs(frames.astype(int) - source.astype(int)).mean()
-        assert err < 5, f"episode {i}: mean abs error {err:.1f} against the frames written"
+    _assert_frames_match(_episodes(tmp_path / "merged"), lengths_a + lengths_b)
     info = json.loads((tmp_path / "merged" / "meta" / "info.json").read_text())
     assert info["total_episodes"] == 6 and info["total_frames"] == sum(lengths_a + lengths_b)
 
@@ -106,3 +130,15 @@ def test_workers_get_disjoint_equal_core_shares(workers, cores, expected, monkey
 
     monkeypatch.setattr(os, "sched_getaffinity", lambda pid: set(cores))
     assert conversion.worker_core_shares(workers) == expected
+
+
+def test_writing_leaves_the_calling_thread_at_its_scheduling_policy(tmp_path):
+    """SVT-AV1 (LeRobot's default codec) makes the thread that encodes SCHED_FIFO 99 when it may
+    (as root). LeRobot's default writer encodes in the calling thread, so a recorder's loop became
+    real-time; the streaming encoder encodes in its own short-lived thread and the caller keeps its
+    policy."""
+    import os
+
+    before = os.sched_getscheduler(0)
+    _write(tmp_path / "a", [12, 9])
+    assert os.sched_getscheduler(0) == before
