@@ -189,6 +189,20 @@ def test_a_worker_killed_inside_the_pool_is_reported_and_the_rerun_resumes(ssv2_
         np.testing.assert_array_equal(a["frames"], b["frames"])
 
 
+def test_workers_are_pinned_to_disjoint_cores_and_write_what_one_process_writes(ssv2_input, clean_episodes, tmp_path):
+    root = tmp_path / "ds"
+    convert(*ssv2_input, root, "--num_workers=2")
+    timing = json.loads((root / "meta" / "claw_conversion_report.json").read_text())["timing"]
+    assert 1 <= len(timing["worker_startup_seconds"]) <= 2 and all(s > 0 for s in timing["worker_startup_seconds"])
+    cores = timing["worker_cores"]
+    if len(os.sched_getaffinity(0)) >= 2 and len(cores) == 2:
+        assert cores[0] and cores[1] and not set(cores[0]) & set(cores[1])
+    converted = read_episodes(root, "local/ssv2")
+    assert [ep["key"] for ep in converted] == [ep["key"] for ep in clean_episodes]
+    for a, b in zip(converted, clean_episodes, strict=True):
+        np.testing.assert_array_equal(a["frames"], b["frames"])
+
+
 @pytest.fixture(scope="module")
 def ssv2_shards(ssv2_input, tmp_path_factory) -> Path:
     """`<dir>/shard_0`, `<dir>/shard_1`: the two shards of the single-machine run."""

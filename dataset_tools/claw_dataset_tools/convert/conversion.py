@@ -95,6 +95,7 @@ def run_conversion(all_items: list[ClipItem], settings: EngineSettings, log=prin
         "busy_seconds": round(sum(p.get("seconds", 0.0) for p in ordered), 3),
         # Each spawned worker's start-up (spawn, imports), paid once per worker, outside busy_seconds.
         "worker_startup_seconds": [p["worker_startup_seconds"] for p in ordered if "worker_startup_seconds" in p],
+        "worker_cores": [p["worker_cores"] for p in ordered if "worker_cores" in p],
     }
     return _merge_parts(report, ordered, settings, journal, log)
 

@@ -127,8 +127,9 @@ def convert_part(part_index: int, items: list[ClipItem], part_root: str, spec: P
         "kind": "part", "part": part_index, "episodes": episodes, "skipped": skipped, "inputs": inputs,
         "seconds": seconds,
     }  # fmt: skip
-    if _startup_seconds is not None:
+    if _startup_seconds is not None:  # a worker's first part: its start-up and the cores it runs on
         record["worker_startup_seconds"], _startup_seconds = _startup_seconds, None
+        record["worker_cores"] = sorted(os.sched_getaffinity(0))
     return record
 
 
