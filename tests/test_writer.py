@@ -22,13 +22,13 @@ def _frames(episode: int, length: int) -> np.ndarray:
 
 
 def _write(root: Path, lengths: list[int], first_episode: int = 0):
-    from claw_sim.writer import create_dataset
+    from claw_sim.writer import add_frames, create_dataset
 
     features = {CAMERA: {"dtype": "video", "shape": (32, 48, 3), "names": ["height", "width", "channels"]}}
     dataset = create_dataset("local/w", 10, features, root, encoder_threads=1)
     for i, length in enumerate(lengths):
-        for frame in _frames(first_episode + i, length):  # all at once: far faster than real time
-            dataset.add_frame({CAMERA: frame, "task": f"episode {first_episode + i}"})
+        episode = first_episode + i  # all at once: far faster than real time
+        add_frames(dataset, ({CAMERA: frame, "task": f"episode {episode}"} for frame in _frames(episode, length)))
         dataset.save_episode()
     dataset.finalize()
 
@@ -74,6 +74,41 @@ def test_an_encoder_stall_loses_no_frame(tmp_path, monkeypatch):
     _write(tmp_path / "a", [80])
     monkeypatch.undo()
     _assert_frames_match(_episodes(tmp_path / "a"), [80])
+
+
+def test_add_frames_keeps_the_encoders_backlog_bounded(tmp_path, monkeypatch):
+    """The back-pressure: with a slow encoder, `add_frames` never lets LeRobot's queue grow past the
+    backlog (so the encoder finishes soon after `save_episode` starts waiting, and the queue's
+    copies stay few), and every frame still arrives."""
+    import time
+
+    from lerobot.datasets import video_utils
+
+    import claw_sim.writer as writer
+
+    monkeypatch.setattr(writer, "ENCODER_BACKLOG_FRAMES", 8)
+    real = video_utils.Image.fromarray
+
+    def slow(*args, **kwargs):  # the encoder thread, once per frame
+        time.sleep(0.003)
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(video_utils.Image, "fromarray", slow)
+    features = {CAMERA: {"dtype": "video", "shape": (32, 48, 3), "names": ["height", "width", "channels"]}}
+    dataset = writer.create_dataset("local/w", 10, features, tmp_path / "a", encoder_threads=1)
+    backlog, add_frame = [], dataset.add_frame
+
+    def add_and_measure(frame):
+        add_frame(frame)
+        backlog.append(max(q.qsize() for q in dataset.writer._streaming_encoder._frame_queues.values()))
+
+    dataset.add_frame = add_and_measure
+    writer.add_frames(dataset, ({CAMERA: frame, "task": "episode 0"} for frame in _frames(0, 150)))
+    dataset.save_episode()
+    dataset.finalize()
+    monkeypatch.undo()
+    assert len(backlog) == 150 and max(backlog) <= 8 + 1
+    _assert_frames_match(_episodes(tmp_path / "a"), [150])
 
 
 def test_offline_writing_keeps_every_frame_across_rotated_files_and_the_merge(tmp_path, monkeypatch):

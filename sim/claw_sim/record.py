@@ -126,7 +126,7 @@ def record(cfg: RecordConfig) -> dict:
     """Records (or resumes) the dataset `cfg` describes; returns the summary written to the marker file."""
     cfg.validate()
     from claw_sim.env import ClawTabletopEnv
-    from claw_sim.writer import create_dataset  # LeRobot's writer, offline options
+    from claw_sim.writer import add_frames, create_dataset  # LeRobot's writer, offline options
 
     root = Path(cfg.root)
     summary = resumable.complete_summary(root, MARKER, cfg.episodes, "claw-sim-record")
@@ -163,8 +163,7 @@ def record(cfg: RecordConfig) -> dict:
                     part_skipped.append(result["seed"])
                     bar.set_postfix(skipped=len(skipped) + len(part_skipped))
                     continue
-                for frame in frames:
-                    ds.add_frame({**frame, "task": text})
+                add_frames(ds, ({**frame, "task": text} for frame in frames))
                 ds.save_episode()
                 part_eps.append(result)
                 bar.update(1)

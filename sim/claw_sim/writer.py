@@ -7,8 +7,11 @@ So they use LeRobot's own writer options (docs/reference/claw-convert-ssv2.md, "
 - `streaming_encoding=True`: frames go straight to the encoder thread, no PNG round trip and no
   second encode from the PNGs;
 - `encoder_queue_maxsize=0`, an unbounded queue: LeRobot's default queue (30 frames) drops frames
-  when the encoder falls behind, which an offline writer would always hit; unbounded, the queue
-  holds at most one episode's frames (a copy of the clip already in memory);
+  when the encoder falls behind, which an offline writer would always hit. Unbounded, nothing is
+  dropped, and `add_frames` gives the back-pressure instead: it waits while the encoder is more than
+  `ENCODER_BACKLOG_FRAMES` behind, so the queue's copies stay few and the encoder is never more than
+  that behind when LeRobot's `save_episode` waits for it (a fixed 120 s in 0.6.1, after which it
+  would take an unfinished video);
 - `encoder_threads` set explicitly, to this process's share of the cores (a worker pinned to one core
   encodes with one thread instead of as many as the machine has);
 - `video_files_size_in_mb=PART_VIDEO_FILE_MB`: LeRobot appends each episode's video to the current
@@ -26,11 +29,17 @@ has none); the shim skips the map only then, so what is written is the same.
 from __future__ import annotations
 
 import os
+import time
+from collections.abc import Iterable
 from pathlib import Path
 
 # LeRobot's per-episode append re-muxes the current video file; capped here, a part's episodes stay
 # about equally cheap (docs/log/2026-12-25-writer-at-codec-speed.md).
 PART_VIDEO_FILE_MB = 1.0
+
+
+# How far LeRobot's encoder thread may fall behind `add_frames` (frames per camera).
+ENCODER_BACKLOG_FRAMES = 64
 
 
 def cores_of_this_process() -> int:
@@ -60,6 +69,24 @@ def create_dataset(
         encoder_threads=encoder_threads or cores_of_this_process(),
         video_files_size_in_mb=PART_VIDEO_FILE_MB, **kwargs,
     )  # fmt: skip
+
+
+def add_frames(dataset, frames: Iterable[dict]) -> None:
+    """`dataset.add_frame` for each frame, waiting while LeRobot's streaming encoder has more than
+    `ENCODER_BACKLOG_FRAMES` frames of a camera still to encode (back-pressure instead of a drop).
+
+    Reads the encoder's queues, which LeRobot 0.6.1 keeps private (`tests/test_writer.py` checks
+    they are there); a dead encoder thread is not waited for (LeRobot's next call raises its error).
+    """
+    for frame in frames:
+        dataset.add_frame(frame)
+        encoder = getattr(getattr(dataset, "writer", None), "_streaming_encoder", None)
+        if encoder is None:
+            continue
+        for key, queue in encoder._frame_queues.items():
+            thread = encoder._threads.get(key)
+            while queue.qsize() > ENCODER_BACKLOG_FRAMES and (thread is None or thread.is_alive()):
+                time.sleep(0.001)
 
 
 def merge_parts(part_roots: list[Path], repo_id: str, root: Path) -> None:

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from claw_sim.writer import create_dataset
+from claw_sim.writer import add_frames, create_dataset
 
 from .journal import debug_kill, stat_clip
 from .video_io import ClipError, decode_clip
@@ -104,8 +104,7 @@ def convert_part(part_index: int, items: list[ClipItem], part_root: str, spec: P
             )
             for name, value in item.columns.items()
         }
-        for frame in frames:
-            dataset.add_frame({spec.camera_key: frame, "task": item.task, **values})
+        add_frames(dataset, ({spec.camera_key: frame, "task": item.task, **values} for frame in frames))
         dataset.save_episode()
         episodes.append(
             {

@@ -82,7 +82,7 @@ def record(cfg: RecordEnvConfig) -> dict:
         return summary
 
     recorder = make_recorder(cfg.env, task=cfg.task, render=cfg.render)
-    from claw_sim.writer import create_dataset  # LeRobot's writer, offline options
+    from claw_sim.writer import add_frames, create_dataset  # LeRobot's writer, offline options
 
     parts, finished = resumable.start(root, MARKER)
     episodes = [ep for _, rec in finished for ep in rec["episodes"]]
@@ -111,8 +111,7 @@ def record(cfg: RecordEnvConfig) -> dict:
                     frames.append(frame)  # noqa: B023  (called within this iteration)
 
                 result = recorder.episode(seed, max_steps, keep)
-                for frame in frames:
-                    ds.add_frame({**frame, "task": result["task"]})
+                add_frames(ds, ({**frame, "task": result["task"]} for frame in frames))
                 ds.save_episode()
                 part_eps.append({"seed": seed, **result})
                 frames_done += len(frames)
