@@ -76,6 +76,26 @@ def test_an_encoder_stall_loses_no_frame(tmp_path, monkeypatch):
     _assert_frames_match(_episodes(tmp_path / "a"), [80])
 
 
+def test_episodes_of_one_frame_get_their_image_statistics(tmp_path):
+    """LeRobot's streaming encoder computes no image statistics below two frames, and a part with
+    such an episode could not be written; the writer fills them in as the encoder thread would."""
+    from lerobot.datasets.compute_stats import RunningQuantileStats, auto_downsample_height_width
+
+    _write(tmp_path / "a", [1, 5, 1])
+    _assert_frames_match(_episodes(tmp_path / "a"), [1, 5, 1])
+    import pandas as pd
+
+    (meta,) = (tmp_path / "a" / "meta" / "episodes").rglob("*.parquet")
+    episodes = pd.read_parquet(meta).sort_values("episode_index").to_dict("records")
+    for i, length in enumerate([1, 5, 1]):
+        expected = RunningQuantileStats()
+        for frame in _frames(i, length):
+            small = auto_downsample_height_width(frame.transpose(2, 0, 1))
+            expected.update(small.transpose(1, 2, 0).reshape(-1, 3))
+        mean = np.concatenate([np.ravel(v) for v in episodes[i][f"stats/{CAMERA}/mean"]]).astype(float)
+        np.testing.assert_allclose(mean, expected.get_statistics()["mean"] / 255.0, rtol=1e-5)
+
+
 def test_add_frames_keeps_the_encoders_backlog_bounded(tmp_path, monkeypatch):
     """The back-pressure: with a slow encoder, `add_frames` never lets LeRobot's queue grow past the
     backlog (so the encoder finishes soon after `save_episode` starts waiting, and the queue's

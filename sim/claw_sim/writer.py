@@ -21,6 +21,11 @@ So they use LeRobot's own writer options (docs/reference/claw-convert-ssv2.md, "
   merge otherwise rewrites the growing destination for every part, a cost per clip that grows with
   the number of parts.
 
+LeRobot 0.6.1's streaming encoder returns no image statistics for an episode of a single frame
+(it needs two), and the episode's metadata then lacks the columns the others have, so the part
+cannot be written; `_stats_for_one_frame_episodes` computes that episode's statistics the way the
+encoder thread does for longer ones.
+
 One shim, `skip_needless_image_embedding`: LeRobot 0.6.1 runs a `datasets.map` over every frame of
 every episode to embed image bytes, also when the dataset has no image column (a video-only dataset
 has none); the shim skips the map only then, so what is written is the same.
@@ -32,6 +37,8 @@ import os
 import time
 from collections.abc import Iterable
 from pathlib import Path
+
+import numpy as np
 
 # LeRobot's per-episode append re-muxes the current video file; capped here, a part's episodes stay
 # about equally cheap (docs/log/2026-12-25-writer-at-codec-speed.md).
@@ -63,12 +70,58 @@ def create_dataset(
         from lerobot.configs.video import RGBEncoderConfig
 
         kwargs["rgb_encoder"] = RGBEncoderConfig(vcodec=vcodec)
-    return LeRobotDataset.create(
+    dataset = LeRobotDataset.create(
         repo_id=repo_id, fps=fps, features=features, root=root, robot_type=robot_type, use_videos=True,
         streaming_encoding=True, encoder_queue_maxsize=0,
         encoder_threads=encoder_threads or cores_of_this_process(),
         video_files_size_in_mb=PART_VIDEO_FILE_MB, **kwargs,
     )  # fmt: skip
+    encoder = getattr(dataset.writer, "_streaming_encoder", None)
+    if encoder is not None:
+        _stats_for_one_frame_episodes(encoder)
+    return dataset
+
+
+def _stats_for_one_frame_episodes(encoder) -> None:
+    """Wraps this encoder's `start_episode` / `feed_frame` / `finish_episode` so that an RGB episode
+    of one frame gets the image statistics LeRobot's encoder thread computes for longer episodes (it
+    skips them below two frames, which leaves that episode's metadata without the columns the others
+    have)."""
+    start, feed, finish = encoder.start_episode, encoder.feed_frame, encoder.finish_episode
+    first: dict[str, list] = {}  # video key -> [first frame, frames fed] in the current episode
+
+    def start_episode(*args, **kwargs):
+        first.clear()
+        return start(*args, **kwargs)
+
+    def feed_frame(video_key, image):
+        kept = first.setdefault(video_key, [None, 0])
+        if kept[1] == 0:
+            kept[0] = np.array(image, copy=True)
+        kept[1] += 1
+        feed(video_key, image)
+
+    def finish_episode():
+        results = finish()
+        for video_key, (path, stats) in list(results.items()):
+            frame, count = first.get(video_key, (None, 0))
+            if stats is None and count == 1 and frame is not None and frame.dtype == np.uint8 and frame.ndim == 3:
+                results[video_key] = (path, _frame_stats(frame))
+        return results
+
+    encoder.start_episode, encoder.feed_frame, encoder.finish_episode = start_episode, feed_frame, finish_episode
+
+
+def _frame_stats(frame: np.ndarray) -> dict:
+    """The statistics LeRobot's encoder thread computes from an episode's frames, for one frame."""
+    from lerobot.datasets.compute_stats import RunningQuantileStats, auto_downsample_height_width
+
+    if frame.shape[0] in (1, 3):  # CHW in: HWC first, as the thread does
+        frame = frame.transpose(1, 2, 0)
+    small = auto_downsample_height_width(frame.transpose(2, 0, 1))
+    stats = RunningQuantileStats()
+    stats.update(small.transpose(1, 2, 0).reshape(-1, small.shape[0]))
+    return stats.get_statistics()
 
 
 def add_frames(dataset, frames: Iterable[dict]) -> None:
