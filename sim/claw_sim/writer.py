@@ -116,9 +116,8 @@ def _frame_stats(frame: np.ndarray) -> dict:
     """The statistics LeRobot's encoder thread computes from an episode's frames, for one frame."""
     from lerobot.datasets.compute_stats import RunningQuantileStats, auto_downsample_height_width
 
-    if frame.shape[0] in (1, 3):  # CHW in: HWC first, as the thread does
-        frame = frame.transpose(1, 2, 0)
-    small = auto_downsample_height_width(frame.transpose(2, 0, 1))
+    chw = frame if frame.shape[0] in (1, 3) else frame.transpose(2, 0, 1)  # the thread takes either
+    small = auto_downsample_height_width(chw)
     stats = RunningQuantileStats()
     stats.update(small.transpose(1, 2, 0).reshape(-1, small.shape[0]))
     return stats.get_statistics()
@@ -131,12 +130,12 @@ def add_frames(dataset, frames: Iterable[dict]) -> None:
     Reads the encoder's queues, which LeRobot 0.6.1 keeps private (`tests/test_writer.py` checks
     they are there); a dead encoder thread is not waited for (LeRobot's next call raises its error).
     """
+    encoder = getattr(getattr(dataset, "writer", None), "_streaming_encoder", None)
     for frame in frames:
         dataset.add_frame(frame)
-        encoder = getattr(getattr(dataset, "writer", None), "_streaming_encoder", None)
         if encoder is None:
             continue
-        for key, queue in encoder._frame_queues.items():
+        for key, queue in encoder._frame_queues.items():  # the current episode's queues
             thread = encoder._threads.get(key)
             while queue.qsize() > ENCODER_BACKLOG_FRAMES and (thread is None or thread.is_alive()):
                 time.sleep(0.001)
@@ -144,7 +143,8 @@ def add_frames(dataset, frames: Iterable[dict]) -> None:
 
 def merge_parts(part_roots: list[Path], repo_id: str, root: Path) -> None:
     """Merges finished part datasets, in the given order, into a new dataset at `root`, keeping each
-    part's data and video files as they are (a cost linear in the number of clips)."""
+    part's data and video files as they are (copied once; only LeRobot's episode metadata is still
+    rewritten per part)."""
     from lerobot.datasets.aggregate import aggregate_datasets
 
     aggregate_datasets(
